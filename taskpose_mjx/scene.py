@@ -92,6 +92,9 @@ class SimConfig:
         table_friction: sliding friction of the table (the object's own friction wins on its
             contacts, through geom priority).
         contact_timeconst: solref time constant of the object's contacts (s), the contact softness.
+        impratio: ratio of frictional to normal contact impedance (MuJoCo `opt.impratio`). Above 1
+            the soft friction creeps less under a steady load, so a held object does not slide
+            out of the pads at the friction it has.
         naconmax: contacts per environment allocated for impl=warp.
         njmax: constraint rows per environment allocated for impl=warp.
     """
@@ -108,6 +111,7 @@ class SimConfig:
     integrator: str = "implicitfast"
     table_friction: float = 0.5
     contact_timeconst: float = 0.02
+    impratio: float = 3.0
     naconmax: int = 48
     njmax: int = 256
 
@@ -124,7 +128,7 @@ class SimConfig:
                 raise ValueError(
                     f"sim.{field} must be one of {allowed}, got {getattr(self, field)!r}"
                 )
-        for field in ("timestep", "table_friction", "contact_timeconst"):
+        for field in ("timestep", "table_friction", "contact_timeconst", "impratio"):
             if not getattr(self, field) > 0:
                 raise ValueError(f"sim.{field} must be positive, got {getattr(self, field)}")
         for field in ("batch_size", "iterations", "ls_iterations", "naconmax", "njmax"):
@@ -198,6 +202,7 @@ def build_spec(
     opt.solver = _SOLVERS[sim.solver]
     opt.cone = _CONES[sim.cone]
     opt.integrator = _INTEGRATORS[sim.integrator]
+    opt.impratio = sim.impratio
 
     for act in spec.actuators:
         act.gainprm[0] = gripper.kp

@@ -7,6 +7,7 @@ with it in test_grasp_mjx_vs_native.py.
 import dataclasses
 import importlib.resources
 import json
+import shutil
 from pathlib import Path
 
 import jax.numpy as jp
@@ -22,6 +23,10 @@ from taskpose_mjx.tasks.grasp import FAILURE, INVALID, SUCCESS, UNSTABLE, Measur
 
 OBJECTS = objects.PROCEDURAL_OBJECTS
 YCB = Path(__file__).resolve().parents[2] / "shared" / "ycb"
+# CoACD hulls of the five YCB meshes at their default parameters (a cache, keyed by mesh bytes and
+# parameters as objects.py makes it), so the real-mesh grasps run in the default suite; a changed
+# mesh or parameter misses the cache and decomposes again. test_objects.py checks CoACD itself.
+COACD_CACHE = Path(__file__).resolve().parent / "data" / "coacd"
 
 
 def native_codes(cfg: grasp.GraspConfig, errors) -> np.ndarray:
@@ -148,21 +153,13 @@ def test_zero_error_succeeds_on_procedural_objects(name):
     assert native_codes(grasp.default_config(name), np.zeros((1, 6)))[0] == SUCCESS
 
 
-# The real bleach bottle, 1.131 kg held by its tapered upper body, pivots about the closing axis
-# and its grasp point slides 13 mm in the pads (threshold 10 mm): point contacts on the curved scan
-# give no torsional grip. Elliptic cones hold it (6 mm) but are not the default; strict, so that
-# the day it passes is noticed.
-_BLEACH_SLIPS = pytest.mark.xfail(strict=True, reason="real bleach slides 13 mm in the hand")
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize(
-    "name", [pytest.param(n, marks=_BLEACH_SLIPS) if n == "bleach_cleanser" else n for n in OBJECTS]
-)
-def test_zero_error_succeeds_on_real_meshes(name):
+@pytest.mark.parametrize("name", OBJECTS)
+def test_zero_error_succeeds_on_real_meshes(name, tmp_path, monkeypatch):
     mesh = YCB / objects.YCB_IDS[name] / "textured.obj"
     if not mesh.exists():
         pytest.skip(f"{mesh} is missing (the real YCB meshes live in ../shared/ycb/)")
+    shutil.copytree(COACD_CACHE, tmp_path / "coacd")
+    monkeypatch.setenv("TASKPOSE_CACHE", str(tmp_path / "coacd"))
     cfg = grasp.default_config(name)
     cfg = dataclasses.replace(cfg, object=dataclasses.replace(cfg.object, mesh=str(mesh)))
     assert native_codes(cfg, np.zeros((1, 6)))[0] == SUCCESS

@@ -12,5 +12,6 @@ cone: pyramidal
 integrator: implicitfast
 table_friction: 0.5
 contact_timeconst: 0.02
+impratio: 3.0   # friction impedance over normal: less creep of a held object
 naconmax: 48   # contacts allocated per environment (impl=warp)
 njmax: 256     # constraint rows allocated per environment (impl=warp)
