@@ -94,7 +94,9 @@ class SimConfig:
         contact_timeconst: solref time constant of the object's contacts (s), the contact softness.
         impratio: ratio of frictional to normal contact impedance (MuJoCo `opt.impratio`). Above 1
             the soft friction creeps less under a steady load, so a held object does not slide
-            out of the pads at the friction it has.
+            out of the pads at the friction it has: at 1 the real bleach bottle (1.1 kg) slid
+            13 mm in 0.45 s of lift and hold, at 3 it slides 6 mm. With pyramidal cones, 5 and
+            more made some grasps of the mug and bowl fail, so the default stays at 3.
         naconmax: contacts per environment allocated for impl=warp.
         njmax: constraint rows per environment allocated for impl=warp.
     """

@@ -77,9 +77,12 @@ def test_object_mass_and_rest(name):
 
 def test_physics_options_come_from_the_sim_config(box_model):
     obj, _ = box_model
-    sim = SimConfig(timestep=0.002, iterations=5, ls_iterations=3, solver="cg", cone="elliptic")
+    sim = SimConfig(
+        timestep=0.002, iterations=5, ls_iterations=3, solver="cg", cone="elliptic", impratio=7.0
+    )
     m = scene.build_model(obj, GripperConfig(grip_force=30.0), sim)
     assert m.opt.timestep == 0.002 and m.opt.iterations == 5 and m.opt.ls_iterations == 3
+    assert m.opt.impratio == 7.0
     assert m.opt.solver == mujoco.mjtSolver.mjSOL_CG
     assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
     np.testing.assert_allclose(m.actuator_forcerange, [[-30, 30], [-30, 30]])
@@ -115,7 +118,14 @@ def test_gripper_corners_match_mujoco_penetration(box_model):
 
 @pytest.mark.parametrize(
     "field,value",
-    [("timestep", -0.001), ("iterations", 0), ("solver", "pgs"), ("impl", "cuda"), ("workers", -1)],
+    [
+        ("timestep", -0.001),
+        ("iterations", 0),
+        ("solver", "pgs"),
+        ("impl", "cuda"),
+        ("workers", -1),
+        ("impratio", 0.0),
+    ],
 )
 def test_bad_sim_values_raise(field, value):
     with pytest.raises(ValueError, match=field):
