@@ -86,7 +86,6 @@ def test_simulate_mjx_matches_its_rollout():
     np.testing.assert_array_equal(codes, _native(_cfg(), CELLS)[0])
 
 
-@pytest.mark.slow
 def test_jax_agrees_with_native_on_200_grid_cells():
     errors = _grid_cells(200)
     want = _native(_cfg(), errors)[0]
