@@ -87,6 +87,7 @@ def test_simulate_mjx_matches_its_rollout():
 
 
 def test_jax_agrees_with_native_on_200_grid_cells():
+    # Random default-grid cells are nearly all failures (the next test covers mixed outcomes).
     errors = _grid_cells(200)
     want = _native(_cfg(), errors)[0]
     got = simulate.simulate(_cfg(impl="jax", batch_size=200), errors)
@@ -94,7 +95,6 @@ def test_jax_agrees_with_native_on_200_grid_cells():
     assert np.mean(got == want) >= 0.98
 
 
-@pytest.mark.slow
 def test_jax_agrees_with_native_near_the_grasp():
     """Where outcomes mix (rotations within 15 degrees), the cells jax gets wrong are knife-edge:
     a pad landing on the box's top edge, or an in-hand turn within a degree of the threshold."""
