@@ -25,8 +25,6 @@ from taskpose_mjx.scene import build_model
 from taskpose_mjx.simulate import MjxSimulator, NativeSimulator
 from taskpose_mjx.tasks import grasp, grasp_native
 
-OBJECTS = ("cracker_box", "mustard_bottle", "bleach_cleanser", "bowl", "mug")
-
 
 def grid_errors(n: int, seed: int = 0) -> np.ndarray:
     conf = Path(grasp.__file__).parents[1] / "conf" / "grid" / "grasp.yaml"
@@ -34,24 +32,32 @@ def grid_errors(n: int, seed: int = 0) -> np.ndarray:
     return grid.errors(np.random.default_rng(seed).integers(0, grid.size, n))
 
 
+def _time_two_calls(sim, backend: str, n: int) -> dict:
+    """Times two dispatches of n cells: the first compiles or starts the pool, the second runs."""
+    try:
+        errors = grid_errors(2 * n)
+        t = time.perf_counter()
+        sim.dispatch(errors[:n])()
+        first = time.perf_counter() - t
+        t = time.perf_counter()
+        sim.dispatch(errors[n:])()
+        run = time.perf_counter() - t
+    finally:
+        sim.close()
+    return dict(
+        backend=backend,
+        batch=n,
+        compile_s=first - run,
+        run_s=run,
+        steps_per_s=n * sim.steps_per_cell / run,
+    )
+
+
 def bench_mjx(cfg, obj, batch: int, impl: str) -> dict:
     sim = MjxSimulator(
         dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, impl=impl, batch_size=batch)), obj
     )
-    errors = grid_errors(2 * batch)
-    t = time.perf_counter()
-    sim.dispatch(errors[:batch])()
-    first = time.perf_counter() - t
-    t = time.perf_counter()
-    sim.dispatch(errors[batch:])()
-    run = time.perf_counter() - t
-    return dict(
-        backend=f"mjx {sim.impl}",
-        batch=batch,
-        compile_s=first - run,
-        run_s=run,
-        steps_per_s=batch * sim.steps_per_cell / run,
-    )
+    return _time_two_calls(sim, f"mjx {sim.impl}", batch)
 
 
 def bench_native_pool(cfg, obj, cells: int) -> dict:
@@ -61,23 +67,7 @@ def bench_native_pool(cfg, obj, cells: int) -> dict:
         ),
         obj,
     )
-    try:
-        errors = grid_errors(2 * cells)
-        t = time.perf_counter()
-        sim.dispatch(errors[:cells])()  # starts the workers
-        start = time.perf_counter() - t
-        t = time.perf_counter()
-        sim.dispatch(errors[cells:])()
-        run = time.perf_counter() - t
-    finally:
-        sim.close()
-    return dict(
-        backend=f"native x{sim.workers}",
-        batch=cells,
-        compile_s=start - run,
-        run_s=run,
-        steps_per_s=cells * sim.steps_per_cell / run,
-    )
+    return _time_two_calls(sim, f"native x{sim.workers}", cells)
 
 
 def bench_native_single(cfg, obj, cells: int) -> dict:
@@ -99,7 +89,7 @@ def bench_native_single(cfg, obj, cells: int) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--objects", nargs="+", default=list(OBJECTS))
+    ap.add_argument("--objects", nargs="+", default=list(objects.PROCEDURAL_OBJECTS))
     ap.add_argument("--batches", nargs="+", type=int, default=[1, 4, 16, 64, 256, 1024])
     ap.add_argument("--impl", default="jax", choices=["jax", "warp", "auto"])
     ap.add_argument("--native-cells", type=int, default=256)
