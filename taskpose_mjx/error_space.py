@@ -19,6 +19,13 @@ def sample_errors(estimate: ArrayLike, samples: ArrayLike) -> jax.Array:
     return se3.relative_error(estimate, samples)
 
 
+def sample_cells(
+    grid: ErrorGrid, estimate: ArrayLike, samples: ArrayLike
+) -> tuple[jax.Array, jax.Array]:
+    """Nearest cell of each sample's error: `(flat_index, inside)` as `ErrorGrid.nearest` gives."""
+    return grid.nearest(sample_errors(estimate, samples))
+
+
 def normalized_weights(weights: ArrayLike | None, n: int) -> jax.Array:
     """Weights (n,) scaled to sum to one; uniform when `weights` is None."""
     if weights is None:
@@ -46,7 +53,7 @@ def cell_probabilities(
     Returns:
       float array of `grid.shape`; it sums to the in-grid fraction of the weight (before the cut).
     """
-    flat, inside = grid.nearest(sample_errors(estimate, samples))
+    flat, inside = sample_cells(grid, estimate, samples)
     w = normalized_weights(weights, flat.shape[0]) * inside
     p = jax.ops.segment_sum(w, flat, num_segments=grid.size)
     return jp.where(p > p_thres, p, 0.0).reshape(grid.shape)

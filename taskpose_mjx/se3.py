@@ -55,14 +55,17 @@ def atan2(y: ArrayLike, x: ArrayLike) -> jax.Array:
     """Four-quadrant arctangent, within 3e-7 rad of `jp.arctan2` and an order of magnitude faster.
 
     XLA's CPU `atan2` does not vectorise; this branch-free version (one octant reduction, then the
-    Cephes `atanf` polynomial) does, and dominates the scorer's cost otherwise.
+    Cephes `atanf` polynomial) does, and dominates the scorer's cost otherwise. Its one division
+    has one user: XLA's CPU fusion does not duplicate a division, so a quotient used twice would
+    split the scorer into several passes over the samples.
     """
     y, x = jp.asarray(y), jp.asarray(x)
     ax, ay = jp.abs(x), jp.abs(y)
     hi, lo = jp.maximum(ax, ay), jp.minimum(ax, ay)
-    a = lo / jp.where(hi == 0, 1.0, hi)
-    upper = a > 0.41421356  # tan(pi/8)
-    a = jp.where(upper, (a - 1.0) / (a + 1.0), a)
+    upper = lo > 0.41421356 * hi  # lo / hi > tan(pi/8): reduce by pi/4
+    num = jp.where(upper, lo - hi, lo)
+    den = jp.where(upper, lo + hi, jp.where(hi == 0, 1.0, hi))
+    a = num * (1.0 / den)
     z = a * a
     poly = ((8.05374449538e-2 * z - 1.38776856032e-1) * z + 1.99777106478e-1) * z - 3.33329491539e-1
     r = poly * z * a + a
@@ -75,24 +78,32 @@ def atan2(y: ArrayLike, x: ArrayLike) -> jax.Array:
 def matrix_to_euler(rot: ArrayLike) -> jax.Array:
     """Extrinsic 'xyz' Euler angles (..., 3) of (..., 3, 3) rotations, scipy's canonical branch.
 
-    At gimbal lock (|ry| = pi/2) only rx - rz (ry > 0) or rx + rz (ry < 0) is defined; like scipy,
-    rz is set to 0 there and the whole in-plane angle goes to rx.
+    Near gimbal lock (|ry| -> pi/2) only rx - rz (ry > 0) or rx + rz (ry < 0) is well defined, and
+    rz alone is decided by entries of size cos(ry); rx is taken from rz and the entries of size
+    one, so that the angles always rebuild the rotation (within float32 round-off). At exact lock
+    rz is 0 and the whole in-plane angle goes to rx, as in scipy.
     """
     r = jp.asarray(rot)
-    return jp.stack(_euler({(i, j): r[..., i, j] for i in range(3) for j in range(3)}), axis=-1)
+    return jp.stack(_euler({ij: r[..., ij[0], ij[1]] for ij in EULER_ENTRIES}), axis=-1)
+
+
+# The rotation entries (i, j) that the extrinsic 'xyz' angles are computed from.
+EULER_ENTRIES = ((0, 0), (0, 1), (0, 2), (1, 0), (1, 1), (1, 2), (2, 0))
 
 
 def _euler(r: dict) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """(rx, ry, rz) from the rotation entries r[(i, j)] that extrinsic 'xyz' needs."""
+    """(rx, ry, rz) from the rotation entries r[(i, j)], (i, j) in `EULER_ENTRIES`."""
     cy = jp.sqrt(r[0, 0] ** 2 + r[1, 0] ** 2)
     # atan2 keeps ry well conditioned near +-pi/2, where arcsin of -r20 is not.
     ry = atan2(-r[2, 0], cy)
-    # Below this cos(ry) the free-branch arctangents see only round-off (float32 resolution).
-    locked = cy < 1e-6
-    # At ry = +pi/2, r01 = sin(rx - rz) and r11 = cos(rx - rz); at -pi/2, r01 = -sin(rx + rz).
-    rx_locked = atan2(jp.where(ry > 0, r[0, 1], -r[0, 1]), r[1, 1])
-    rx = jp.where(locked, rx_locked, atan2(r[2, 1], r[2, 2]))
+    # Below this the squares above underflow (float32); (r10, r00) no longer give a direction.
+    locked = cy < 1e-12
     rz = jp.where(locked, 0.0, atan2(r[1, 0], r[0, 0]))
+    # Row 1 of Rz(rz)^T R is row 1 of Ry Rx = (0, cos rx, -sin rx). (sz, cz) = (r10, r00) / cy,
+    # the scale cy > 0 dropped (atan2 ignores it). Any error in rz is compensated here, because
+    # the entries used are of size one even where cos(ry) is not.
+    sz, cz = jp.where(locked, 0.0, r[1, 0]), jp.where(locked, 1.0, r[0, 0])
+    rx = atan2(sz * r[0, 2] - cz * r[1, 2], cz * r[1, 1] - sz * r[0, 1])
     return rx, ry, rz
 
 
@@ -104,13 +115,21 @@ def relative_error(a: ArrayLike, b: ArrayLike) -> jax.Array:
     """
     a, b = jp.asarray(a), jp.asarray(b)
     ra, ta = a[..., :3, :3], a[..., :3, 3]
+    t = [sum(ra[..., k, i] * (b[..., k, 3] - ta[..., k]) for k in range(3)) for i in range(3)]
+    return jp.concatenate([jp.stack(t, axis=-1), relative_euler(ra, b[..., :3, :3])], axis=-1)
+
+
+def relative_euler(ra: ArrayLike, rb: ArrayLike) -> jax.Array:
+    """Euler angles (..., 3) of `ra^T @ rb`, for (..., 3, 3) rotations; equals `matrix_to_euler`.
+
+    Only the seven entries of the product that the angles need are computed.
+    """
+    ra, rb = jp.asarray(ra), jp.asarray(rb)
 
     def rel(i, j):  # (ra^T rb)[i, j]
-        return sum(ra[..., k, i] * b[..., k, j] for k in range(3))
+        return sum(ra[..., k, i] * rb[..., k, j] for k in range(3))
 
-    t = [sum(ra[..., k, i] * (b[..., k, 3] - ta[..., k]) for k in range(3)) for i in range(3)]
-    entries = {ij: rel(*ij) for ij in ((0, 0), (0, 1), (1, 0), (1, 1), (2, 0), (2, 1), (2, 2))}
-    return jp.stack(t + list(_euler(entries)), axis=-1)
+    return jp.stack(_euler({ij: rel(*ij) for ij in EULER_ENTRIES}), axis=-1)
 
 
 def pose_from_error(v: ArrayLike) -> jax.Array:

@@ -11,7 +11,7 @@ import jax.numpy as jp
 import numpy as np
 from jax.typing import ArrayLike
 
-from taskpose_mjx.error_space import normalized_weights, sample_errors
+from taskpose_mjx.error_space import sample_cells
 from taskpose_mjx.grid import ErrorGrid
 
 ROTATION_TOLERANCE = 1e-4
@@ -59,13 +59,21 @@ def success_probability(
 
 @functools.partial(jax.jit, static_argnames=("grid", "cut"))
 def _kernel(acceptance, grid, estimate, samples, weights, p_thres, cut):
-    flat, inside = grid.nearest(sample_errors(estimate, samples))
-    w = normalized_weights(weights, flat.shape[0]) * inside
-    acc = acceptance.reshape(-1).astype(w.dtype)[flat]
-    if cut:
-        cell_p = jax.ops.segment_sum(w, flat, num_segments=grid.size)
-        acc = jp.where(cell_p[flat] > p_thres, acc, 0.0)
-    return jp.sum(w * acc)
+    # One pass over the samples: pose arithmetic, cell index and gather (or scatter) fuse into one
+    # loop; nothing of size N is written. Weights are normalised by their sum at the end.
+    flat, inside = sample_cells(grid, estimate, samples)
+    dtype = jp.promote_types(
+        jp.result_type(samples, *([] if weights is None else [weights])), float
+    )
+    table = acceptance.reshape(-1).astype(dtype)
+    w = jp.ones((), dtype) if weights is None else jp.asarray(weights, dtype)
+    total = flat.shape[0] if weights is None else jp.sum(w)
+    if not cut:
+        # Without a cut, a gather of the acceptance at each sample's cell replaces the histogram.
+        return jp.sum(jp.where(inside, w * table[flat], 0.0)) / total
+    w_in = jp.broadcast_to(jp.where(inside, w, 0.0), flat.shape)
+    cell_p = jax.ops.segment_sum(w_in, flat, num_segments=grid.size) / total
+    return jp.sum(jp.where(cell_p > p_thres, cell_p * table, 0.0))
 
 
 def _check_shapes(acceptance, grid, estimate, samples, weights) -> None:

@@ -1,6 +1,7 @@
 """ErrorGrid: DESIGN.md's axes, periodicity, nearest cells, attributes and configs."""
 
 import math
+import warnings
 from importlib import resources
 
 import numpy as np
@@ -20,9 +21,43 @@ def load(name):
 
 def test_default_grids_have_the_design_shapes():
     assert load("grasp").shape == (7, 7, 7, 9, 9, 24) and load("grasp").size == 666_792
-    assert load("ik").shape == (7, 7, 7, 16, 16, 16)
+    assert load("ik").shape == (7, 7, 7, 16, 9, 16) and load("ik").size == 790_272
     assert load("grasp").periodic == (False,) * 5 + (True,)
-    assert load("ik").periodic == (False,) * 3 + (True,) * 3
+    assert load("ik").periodic == (False,) * 3 + (True, False, True)
+
+
+def test_ik_grid_has_no_unreachable_ry_values():
+    """Uniformly random rotations reach every ry value of the IK grid, and nothing lands outside."""
+    g = load("ik")
+    assert np.all(np.abs(g.axes[4]) <= math.pi / 2 + 1e-12)
+    e = np.zeros((200_000, 6))
+    e[:, 3:] = Rotation.random(len(e), random_state=0).as_euler("xyz")
+    flat, inside = (np.asarray(x) for x in g.nearest(e))
+    ry_index = np.unravel_index(flat, g.shape)[4]
+    assert inside.all()
+    assert np.array_equal(np.unique(ry_index), np.arange(g.shape[4]))
+    # The same random rotations on the old periodic ry axis (16 values from -pi) miss 7 of them.
+    k = np.mod(np.round((e[:, 4] + math.pi) / (math.pi / 8)), 16)
+    assert len(np.unique(k)) == 9
+
+
+def test_an_ry_limit_above_pi_over_2_is_clamped_with_a_warning():
+    with pytest.warns(UserWarning, match="ry limit 3.14159.*clamped to pi/2"):
+        g = ErrorGrid((0.0,) * 3, 0.01, (math.pi, math.pi, math.pi), math.pi / 8)
+    assert g.r_limits[1] == math.pi / 2 and not g.periodic[4]
+    np.testing.assert_allclose(g.axes[4], np.arange(-4, 5) * math.pi / 8)
+    assert g == ErrorGrid((0.0,) * 3, 0.01, (math.pi, math.pi / 2, math.pi), math.pi / 8)
+    with pytest.warns(UserWarning, match="ry limit 2"):
+        assert ErrorGrid((0.0,) * 3, 0.01, (0.0, 2.0, 0.0), math.pi / 8).shape[4] == 9
+    # pi/2 as written in a config (1.5708) is pi/2, without a warning.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert (
+            ErrorGrid((0.0,) * 3, 0.01, (0.0, 1.5708, 0.0), math.pi / 8).r_limits[1] == math.pi / 2
+        )
+    # A step that does not divide pi/2 cannot end the ry axis at pi/2.
+    with pytest.warns(UserWarning), pytest.raises(ValueError, match=r"ry.*at most pi/2"):
+        ErrorGrid((0.0,) * 3, 0.01, (math.pi, math.pi, math.pi), math.pi / 3)
 
 
 def test_axes_values():

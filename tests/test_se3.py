@@ -76,3 +76,28 @@ def test_geodesic_angle(rng):
     delta = Rotation.from_rotvec(rng.normal(size=(200, 3)) * 0.5)
     got = se3.geodesic_angle(ra.as_matrix(), (ra * delta).as_matrix())
     np.testing.assert_allclose(got, delta.magnitude(), atol=1e-3)
+
+
+@pytest.mark.parametrize("delta", [0.0, 1e-8, 1e-7, 1e-6, 3e-6, 1e-5, 1e-4])
+def test_float32_relative_error_near_gimbal_lock_rebuilds_the_rotation(delta, rng):
+    """In float32, with generic estimates, the angles of inv(a) @ b rebuild its rotation to 1e-6.
+
+    The entries r00, r10, r21, r22 are of size cos(ry) and carry the products' round-off (1e-7),
+    so separate arctangents of them lose up to 0.1 rad; rx taken from rz and the entries of size
+    one does not.
+    """
+    n = 4000
+    sign = np.where(rng.random(n) < 0.5, 1.0, -1.0)
+    e = np.column_stack(
+        [rng.uniform(-3, 3, n), sign * (math.pi / 2 - delta), rng.uniform(-3, 3, n)]
+    )
+    a, b = random_poses(rng, n), random_poses(rng, n)
+    b[:, :3, :3] = a[:, :3, :3] @ Rotation.from_euler("xyz", e).as_matrix()
+    a32, b32 = a.astype(np.float32), b.astype(np.float32)
+    got = np.asarray(se3.relative_error(a32, b32), np.float64)
+    want = np.linalg.inv(a32.astype(np.float64)) @ b32.astype(np.float64)
+    rebuilt = Rotation.from_euler("xyz", got[:, 3:]).as_matrix()
+    angle = Rotation.from_matrix(np.swapaxes(rebuilt, 1, 2) @ want[:, :3, :3]).magnitude()
+    assert angle.max() < 1e-6
+    np.testing.assert_allclose(got[:, 4], e[:, 1], atol=1e-6)
+    np.testing.assert_allclose(got[:, :3], want[:, :3, 3], atol=1e-5)

@@ -1,6 +1,7 @@
 """The JAX scorer against an independent numpy/scipy implementation of DESIGN.md's definition."""
 
 import math
+import warnings
 
 import jax
 import jax.numpy as jp
@@ -9,17 +10,22 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from taskpose_mjx import ErrorGrid, success_probability
-from taskpose_mjx.error_space import cell_probabilities
+from taskpose_mjx.error_space import cell_probabilities, sample_cells
 
 
 def reference_probability(acceptance, limits, steps, estimate, samples, weights, p_thres):
-    """Plain numpy: errors, Euler 'xyz' by scipy, per-axis rounding, histogram, cut, sum."""
+    """Plain numpy: errors, Euler 'xyz' by scipy, per-axis rounding, histogram, cut, sum.
+
+    An ry limit above pi/2 is clamped to pi/2; only rx and rz can be periodic (DESIGN.md).
+    """
     err = np.linalg.inv(estimate.astype(np.float64)) @ samples.astype(np.float64)
     v = np.concatenate([err[:, :3, 3], Rotation.from_matrix(err[:, :3, :3]).as_euler("xyz")], 1)
     idx, inside = [], np.ones(len(v), bool)
     for a in range(6):
         n, d = limits[a], steps[a]
-        if a >= 3 and n >= math.pi - 1e-4:
+        if a == 4:
+            n = min(n, math.pi / 2)
+        if a in (3, 5) and n >= math.pi - 1e-4:
             k_max = round(2 * math.pi / d)
             k = np.mod(np.round((v[:, a] + math.pi) / (2 * math.pi / k_max)), k_max)
         else:
@@ -59,9 +65,13 @@ def random_case(seed):
     t_limits = [t_step * int(rng.integers(0, 4)) for _ in range(3)]  # 0 gives a single-value axis
     r_step = math.pi / int(rng.choice([4, 6, 8, 12]))
     r_limits = []
-    for _ in range(3):
-        r_limits.append(math.pi if rng.random() < 0.4 else r_step * int(rng.integers(0, 3)))
-    grid = ErrorGrid(t_limits, t_step, r_limits, r_step)
+    for axis in range(3):
+        # A full axis: periodic rx or rz; ry up to pi/2, given as pi/2 or as pi (clamped).
+        full = (math.pi / 2, math.pi)[seed % 2] if axis == 1 else math.pi
+        r_limits.append(full if rng.random() < 0.4 else r_step * int(rng.integers(0, 3)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the ry clamp's warning; test_grid checks it
+        grid = ErrorGrid(t_limits, t_step, r_limits, r_step)
     acceptance = rng.random(grid.shape) < rng.uniform(0.2, 0.9)
     if seed % 3 == 0:
         acceptance = rng.random(grid.shape).astype(np.float32)  # a success rate, not a bool
@@ -130,6 +140,47 @@ def test_sample_on_a_cell_boundary_goes_to_one_neighbour():
 def test_periodic_seam(rz):
     s = error_samples([0.0, 0.0, 0.0, 0.0, 0.0, rz])
     assert float(success_probability(one_hot(2, 2, 0, 2, 0, 0), GRID, np.eye(4), s)) == 1.0
+
+
+IK_GRID = ErrorGrid((0.3,) * 3, 0.1, (math.pi, math.pi / 2, math.pi), math.pi / 8)
+FINE_GRID = ErrorGrid((0.01,) * 3, 0.01, (math.pi, math.pi / 2, math.pi), math.pi / 36)  # 5 deg
+
+
+@pytest.mark.parametrize("grid", [IK_GRID, FINE_GRID], ids=["ik", "5deg"])
+@pytest.mark.parametrize("delta", [0.0, 1e-8, 1e-7, 1e-6, 2e-6, 1e-5])
+def test_float32_samples_near_gimbal_lock_land_in_a_cell_that_holds_their_error(grid, delta):
+    """Samples with |ry| = pi/2 - delta, generic estimates, float32: each lands in a cell holding its error.
+
+    At ry = +-pi/2 a cell's rotations depend on rx - rz (ry > 0) or rx + rz (ry < 0) only, so the
+    cell holds the sample's rotation when that in-plane angle (scipy, float64) lies within one
+    step of the cell's; rx and rz alone are not determined by a float32 matrix there.
+    """
+    rng = np.random.default_rng(int(delta * 1e9) + 1)
+    n = 3000
+    idx = [rng.integers(0, k, n) for k in grid.shape]
+    idx[4] = np.where(rng.random(n) < 0.5, 0, grid.shape[4] - 1)  # ry = -pi/2 or +pi/2
+    e = grid.errors(np.ravel_multi_index(idx, grid.shape))
+    e[:, :3] += rng.uniform(-0.4, 0.4, (n, 3)) * grid.t_step
+    e[:, [3, 5]] += rng.uniform(-0.45, 0.45, (n, 2)) * grid.r_step  # anywhere in the cell
+    e[:, 4] = np.sign(e[:, 4]) * (math.pi / 2 - delta)
+    estimate = random_pose(rng)
+    samples = error_samples(e, estimate)
+    flat, inside = (np.asarray(x) for x in sample_cells(grid, estimate.astype(np.float32), samples))
+    assert inside.all()
+    got = np.unravel_index(flat, grid.shape)
+    err = np.linalg.inv(estimate.astype(np.float32).astype(np.float64)) @ samples.astype(np.float64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # scipy's gimbal-lock warning
+        ref = Rotation.from_matrix(err[:, :3, :3]).as_euler("xyz")
+    for a in range(3):
+        np.testing.assert_array_equal(got[a], idx[a])
+    np.testing.assert_array_equal(got[4], idx[4])
+    centre = grid.errors(flat)
+    up = centre[:, 4] > 0
+    in_plane = np.where(up, centre[:, 3] - centre[:, 5], centre[:, 3] + centre[:, 5])
+    want = np.where(up, ref[:, 0] - ref[:, 2], ref[:, 0] + ref[:, 2])
+    off = np.abs(np.angle(np.exp(1j * (in_plane - want))))
+    assert off.max() <= grid.r_step + 1e-5
 
 
 def test_mass_outside_the_grid_counts_as_failure():
