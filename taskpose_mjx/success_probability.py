@@ -93,33 +93,60 @@ def _check_shapes(acceptance, grid, estimate, samples, weights) -> None:
 
 
 def _check_values(acceptance, estimate, samples, weights, p_thres) -> None:
+    check_acceptance(acceptance)
+    check_poses("estimate", np.asarray(estimate)[None])
+    check_poses("samples", np.asarray(samples))
+    if weights is not None:
+        check_weights("weights", np.asarray(weights))
+    check_p_thres(p_thres)
+
+
+# The eager checks below are shared with the factored scorer (`rotation_set.py`).
+
+
+def check_acceptance(acceptance: ArrayLike) -> None:
+    """Raises ValueError unless `acceptance` is bool, or numeric, finite and in [0, 1]."""
     acc = np.asarray(acceptance)
     if acc.dtype != bool:
         if not np.issubdtype(acc.dtype, np.number):
             raise ValueError(f"acceptance must be bool or numeric, got dtype {acc.dtype}")
         if not np.all(np.isfinite(acc)) or acc.min() < 0 or acc.max() > 1:
             raise ValueError("acceptance values must be finite and in [0, 1]")
-    _check_poses("estimate", np.asarray(estimate)[None])
-    _check_poses("samples", np.asarray(samples))
-    if weights is not None:
-        w = np.asarray(weights)
-        if not np.all(np.isfinite(w)):
-            raise ValueError("weights must be finite")
-        if w.min() < 0:
-            raise ValueError(f"weights must be non-negative, got a minimum of {w.min()}")
-        if not w.sum() > 0:
-            raise ValueError("weights must have a positive sum")
+
+
+def check_weights(name: str, w: np.ndarray, axis: int | None = None) -> None:
+    """Raises ValueError unless `w` is finite, non-negative and sums (along `axis`) to > 0."""
+    if not np.all(np.isfinite(w)):
+        raise ValueError(f"{name} must be finite")
+    if w.min() < 0:
+        raise ValueError(f"{name} must be non-negative, got a minimum of {w.min()}")
+    sums = np.atleast_1d(w.sum(axis=axis))
+    if not np.all(sums > 0):
+        where = "" if axis is None else f"; row {int(np.flatnonzero(~(sums > 0))[0])} does not"
+        raise ValueError(f"{name} must have a positive sum{where}")
+
+
+def check_p_thres(p_thres: float | ArrayLike) -> None:
+    """Raises ValueError unless `p_thres` is a finite scalar in [0, 1)."""
     p = np.asarray(p_thres)
     if p.shape != () or not np.isfinite(p) or not 0 <= p < 1:
         raise ValueError(f"p_thres must be a finite scalar in [0, 1), got {p_thres!r}")
 
 
-def _check_poses(name: str, t: np.ndarray) -> None:
+def check_poses(name: str, t: np.ndarray) -> None:
+    """Raises ValueError unless `t` holds finite (n, 4, 4) rigid transforms."""
     if not np.all(np.isfinite(t)):
         raise ValueError(f"{name} must be finite (found NaN or inf)")
     if np.abs(t[:, 3] - np.array([0.0, 0.0, 0.0, 1.0])).max() > ROTATION_TOLERANCE:
         raise ValueError(f"{name} must be homogeneous transforms with last row [0, 0, 0, 1]")
-    r = t[:, :3, :3].astype(np.float64)
+    check_rotations(name, t[:, :3, :3])
+
+
+def check_rotations(name: str, r: np.ndarray) -> None:
+    """Raises ValueError unless `r` holds finite (n, 3, 3) rotations, orthonormal within 1e-4."""
+    if not np.all(np.isfinite(r)):
+        raise ValueError(f"{name} must be finite (found NaN or inf)")
+    r = r.astype(np.float64)
     gram = np.einsum("nki,nkj->nij", r, r)
     error = np.abs(gram - np.eye(3)).max(axis=(1, 2))
     bad = np.flatnonzero((error > ROTATION_TOLERANCE) | (np.linalg.det(r) <= 0))
