@@ -39,6 +39,7 @@ from taskpose_mjx.success_probability import (
 )
 
 _HIGHEST = jax.lax.Precision.HIGHEST  # float32 products, not TF32, on GPUs
+ROW_BATCH = 1 << 22  # hypotheses per batch of rows in the (T, R) loops
 
 
 def success_probability_rotation_set(
@@ -101,45 +102,57 @@ def _kernel(acceptance, grid, estimate, rotations, probs, translations, t_weight
     t_err = jp.stack([sum(ra[k, i] * d[:, k] for k in range(3)) for i in range(3)], axis=-1)
     flat_t, in_t = grid.nearest(t_err, axes=(0, 1, 2))
     cells_r = math.prod(grid.shape[3:])
-    table = acceptance.reshape(-1, cells_r).astype(dtype)  # (translation cells, rotation cells)
+    table = acceptance.reshape(-1).astype(dtype)  # C order: translation cell, rotation cell
     n_t, n_r = t_err.shape[0], flat_r.shape[0]
     w = jp.ones((n_t,), dtype) if t_weights is None else jp.asarray(t_weights, dtype)
     w_in = jp.where(in_t, w, 0.0) / jp.sum(w)  # normalised; outside translations carry nothing
     shared = probs.ndim == 1
-    p = jp.where(in_r, probs.astype(dtype), 0.0)  # unnormalised; rows are scaled at the end
-    scale = w_in / jp.sum(probs, axis=-1).astype(dtype)  # (T,) shared, or each row's own sum
-
-    if not cut:
-        if shared and cells_r <= n_r:
-            # Histogram the rotations once; then a (T, rotation cells) dot product.
-            h_r = jax.ops.segment_sum(p, flat_r, num_segments=cells_r)
-            return jp.einsum("i,ic,c->", scale, table[flat_t], h_r, precision=_HIGHEST)
-        # The gather over the (T, R) table, fused with the weighted sum.
-        index = flat_t[:, None] * cells_r + flat_r[None, :]
-        gathered = table.reshape(-1)[index] * p  # p broadcasts over rows when shared
-        return jp.sum(scale * jp.sum(gathered, axis=1))
-
-    # The cut needs each cell's probability. Rotation keys: the rotation cells themselves, or the
-    # distinct cells occupied when there are more cells than rotations.
-    if cells_r <= n_r:
+    probs = probs.astype(dtype)
+    scale = w_in / jp.sum(probs, axis=-1)  # (T,): each row's weight over its sum
+    # Rotation keys: the rotation cells themselves, or, when there are more cells than rotations
+    # and the cut needs a histogram, the distinct cells occupied.
+    if cells_r <= n_r or not cut:
         n_keys, key, key_cell = cells_r, flat_r, jp.arange(cells_r)
     else:
         key_cell, key = jp.unique(flat_r, size=n_r, fill_value=0, return_inverse=True)
         n_keys, key = n_r, key.reshape(-1)
-    # The translations that share a cell, and the first translation of each occupied cell.
+
+    def rotation_histogram(p_row):  # (R,) -> (keys,), rotations outside the grid dropped
+        return jax.ops.segment_sum(jp.where(in_r, p_row, 0.0), key, num_segments=n_keys)
+
+    def over_rows(f, xs):
+        # Rows in batches of ~4 M hypotheses. The loop also keeps the per-rotation cells
+        # materialised: fused into a (T, R) loop, XLA would redo each rotation's pose arithmetic
+        # once per translation, the O(T * R) work this kernel exists to avoid.
+        return jax.lax.map(f, xs, batch_size=max(1, min(n_t, ROW_BATCH // n_r)))
+
+    if not cut:
+        if cells_r <= n_r and shared:
+            # Histogram the rotations once; then a (T, rotation cells) dot product.
+            rows = table.reshape(-1, cells_r)[flat_t]
+            return jp.einsum("i,ic,c->", scale, rows, rotation_histogram(probs), precision=_HIGHEST)
+
+        # The gather over the (T, R) table, row by row.
+        def row_sum(args):
+            cell_t, p_row = args
+            acc = table[cell_t * cells_r + flat_r]
+            return jp.sum(jp.where(in_r, acc * p_row, 0.0))
+
+        rows_p = jp.broadcast_to(probs, (n_t, n_r)) if shared else probs
+        return jp.sum(scale * over_rows(row_sum, (flat_t, rows_p)))
+
+    # The cut needs each cell's probability: at the translations' cells, (same-cell matrix) x
+    # (rows' rotation histograms), each cell counted at the first translation in it.
     same = (flat_t[:, None] == flat_t[None, :]) & in_t[:, None] & in_t[None, :]
     first = in_t & ~jp.any(jp.tril(same, k=-1), axis=1)
     if shared:
-        h_r = jax.ops.segment_sum(p, key, num_segments=n_keys)  # (keys,)
-        # Each translation's cell mass (over the row sum), times the rotation histogram.
         cell_t = jp.matmul(same.astype(dtype), scale, precision=_HIGHEST)
-        mass = cell_t[:, None] * h_r[None, :]
+        mass = cell_t[:, None] * rotation_histogram(probs)[None, :]
     else:
-        rows = jp.arange(n_t)[:, None] * n_keys + key[None, :]
-        h_r = jax.ops.segment_sum(p.reshape(-1), rows.reshape(-1), num_segments=n_t * n_keys)
         weighted = same.astype(dtype) * scale[None, :]
-        mass = jp.matmul(weighted, h_r.reshape(n_t, n_keys), precision=_HIGHEST)
-    acc = table[flat_t[:, None], key_cell[None, :]]
+        h_r = over_rows(rotation_histogram, probs)  # (T, keys)
+        mass = jp.matmul(weighted, h_r, precision=_HIGHEST)
+    acc = table[flat_t[:, None] * cells_r + key_cell[None, :]]
     return jp.sum(jp.where(first[:, None] & (mass > p_thres), mass * acc, 0.0))
 
 

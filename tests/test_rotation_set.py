@@ -9,7 +9,12 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx import ErrorGrid, success_probability, success_probability_rotation_set
+from taskpose_mjx import (
+    ErrorGrid,
+    rotation_set,
+    success_probability,
+    success_probability_rotation_set,
+)
 from taskpose_mjx.distributions import from_rotation_set
 
 
@@ -143,6 +148,25 @@ def test_cases_are_not_trivial():
     assert 0.05 < np.mean(values) < 0.95 and np.std(values) > 0.05
     assert cut_changes >= 5
     assert len(regimes) == 8
+
+
+@pytest.mark.parametrize("seed", [7, 13])  # per-translation rows; both kinds of rotation keys
+def test_rows_in_several_batches(seed, monkeypatch):
+    """At tracker scale the (T, R) loops run over batches of rows; small batches, same answer."""
+    grid, _, acc, est, rots, probs, trans, tw, _ = random_case(seed)
+    assert len(trans) % 4 and probs.ndim == 2
+    want = [
+        float(success_probability_rotation_set(acc, grid, est, rots, probs, trans, tw, p))
+        for p in (0.0, 1e-3)
+    ]
+    monkeypatch.setattr(rotation_set, "ROW_BATCH", 4 * len(rots))  # 4 rows, and a remainder
+    kernel = jax.jit(rotation_set._kernel.__wrapped__, static_argnames=("grid", "cut"))
+    got = [
+        float(kernel(jp.asarray(acc), grid, est, rots, probs, trans, tw, p, p > 0))
+        for p in (0.0, 1e-3)
+    ]
+    np.testing.assert_allclose(got, want, atol=1e-6)
+    assert want[0] != want[1]
 
 
 def test_jit_and_vmap_over_estimates():
