@@ -1,8 +1,8 @@
 """IK-task throughput (cells/s) on the default device, batch size swept.
 
-Cells are drawn uniformly from the default IK grid (+-30 cm at 10 cm, rotations periodic at pi/8),
-so the mix of invalid, reachable and unreachable cells is the grid's own (every cell costs the same:
-the DLS budget is fixed). Each batch size builds a fresh simulator, compiles it on one batch
+Cells are drawn uniformly from the default IK grid (+-30 cm at 10 cm, rx and rz periodic at pi/8,
+ry +-pi/2 at pi/8), so the mix of invalid, reachable and unreachable cells is the grid's own (every
+cell costs the same: the DLS budget is fixed). Each batch size builds a fresh simulator, compiles it on one batch
 (reported as `compile s`), then times `--repeats` dispatches of fresh cells. Prints a markdown table
 last, with the full default grid's projected time at each batch size.
 
@@ -20,7 +20,7 @@ import numpy as np
 from taskpose_mjx.grid import ErrorGrid
 from taskpose_mjx.tasks import ik
 
-IK_GRID = ErrorGrid((0.3, 0.3, 0.3), 0.1, (np.pi, np.pi, np.pi), np.pi / 8)
+IK_GRID = ErrorGrid((0.3, 0.3, 0.3), 0.1, (np.pi, np.pi / 2, np.pi), np.pi / 8)
 
 
 def measure(cfg: ik.IkConfig, repeats: int, rng: np.random.Generator) -> dict:

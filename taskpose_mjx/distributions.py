@@ -53,6 +53,11 @@ def from_rotation_set(
     distribution over a rotation codebook) and of rotation-grid densities (SpyroPose, implicit-PDF):
     sample `(t, r)` has weight `w_t * p(r | t)`.
 
+    This materialises all `T * R` poses (a PoseRBPF posterior, 100 x 191,808, is 1.2 GB of float32
+    poses). To score such a distribution, use `success_probability_rotation_set`, which takes the
+    rotations, probabilities and translations as they are and gives the same probability at
+    O(T + R) pose arithmetic; this adapter is for the other consumers of `(samples, weights)`.
+
     Args:
       rotations: (R, 3, 3) rotation matrices, or (R, 4) unit quaternions in `(w, x, y, z)` order.
       rotation_probs: (R,) probabilities shared by all translations, or (T, R) one row per
