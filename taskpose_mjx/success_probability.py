@@ -135,21 +135,27 @@ def check_p_thres(p_thres: float | ArrayLike) -> None:
 
 def check_poses(name: str, t: np.ndarray) -> None:
     """Raises ValueError unless `t` holds finite (n, 4, 4) rigid transforms."""
-    if not np.all(np.isfinite(t)):
+    if not np.isfinite(t).all():
         raise ValueError(f"{name} must be finite (found NaN or inf)")
-    if np.abs(t[:, 3] - np.array([0.0, 0.0, 0.0, 1.0])).max() > ROTATION_TOLERANCE:
+    if np.abs(t[:, 3] - np.array([0.0, 0.0, 0.0, 1.0], t.dtype)).max() > ROTATION_TOLERANCE:
         raise ValueError(f"{name} must be homogeneous transforms with last row [0, 0, 0, 1]")
     check_rotations(name, t[:, :3, :3])
 
 
 def check_rotations(name: str, r: np.ndarray) -> None:
     """Raises ValueError unless `r` holds finite (n, 3, 3) rotations, orthonormal within 1e-4."""
-    if not np.all(np.isfinite(r)):
+    if not np.isfinite(r).all():
         raise ValueError(f"{name} must be finite (found NaN or inf)")
-    r = r.astype(np.float64)
-    gram = np.einsum("nki,nkj->nij", r, r)
-    error = np.abs(gram - np.eye(3)).max(axis=(1, 2))
-    bad = np.flatnonzero((error > ROTATION_TOLERANCE) | (np.linalg.det(r) <= 0))
+    # Column by column, in the input's precision (float32 round-off is far below the tolerance):
+    # with millions of samples this check would otherwise cost more than the kernel.
+    c = [r[:, :, j] for j in range(3)]
+    error = np.zeros(len(r), r.dtype if np.issubdtype(r.dtype, np.floating) else np.float64)
+    for i in range(3):
+        for j in range(i, 3):
+            g = np.einsum("nk,nk->n", c[i], c[j])
+            np.maximum(error, np.abs(g - 1.0) if i == j else np.abs(g), out=error)
+    det = np.einsum("nk,nk->n", c[0], np.cross(c[1], c[2]))
+    bad = np.flatnonzero((error > ROTATION_TOLERANCE) | (det <= 0))
     if bad.size:
         raise ValueError(
             f"{name} must have orthonormal rotations (tolerance {ROTATION_TOLERANCE}); "
