@@ -512,7 +512,14 @@ def _open(path: Path, *, writable: bool) -> AcceptanceMap:
     for name in ("outcome", "done"):
         if name not in group:
             raise AcceptanceMapError(f"{path} lacks the {name!r} array; not an acceptance map")
-    return AcceptanceMap(path=path, group=group, grid=ErrorGrid.from_attrs(attrs["grid"]))
+    grid = ErrorGrid.from_attrs(attrs["grid"])
+    if tuple(group["outcome"].shape) != grid.shape:
+        # E.g. a map written when an ry limit of pi still made a periodic ry axis.
+        raise AcceptanceMapError(
+            f"{path} holds outcomes of shape {tuple(group['outcome'].shape)}, but its grid "
+            f"{attrs['grid'].get('r_limits')!r} now has shape {grid.shape}; regenerate the map"
+        )
+    return AcceptanceMap(path=path, group=group, grid=grid)
 
 
 def open_acceptance(path: str | os.PathLike) -> AcceptanceMap:

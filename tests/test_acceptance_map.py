@@ -177,6 +177,18 @@ def test_a_newer_schema_version_is_refused(store, tmp_path):
         acceptance_map.open_acceptance(path)
 
 
+def test_a_store_whose_grid_no_longer_gives_its_shape_is_refused(store, tmp_path):
+    """E.g. a map written when an ry limit of pi made a periodic ry axis (now clamped to pi/2)."""
+    path = tmp_path / "m.zarr"
+    shutil.copytree(store, path)
+    amap = _resume(path)
+    grid = dict(amap.attrs["grid"])
+    grid["r_limits"] = [grid["r_limits"][0], 2 * grid["r_limits"][1], grid["r_limits"][2]]
+    amap.update_attrs(grid=grid)
+    with pytest.raises(acceptance_map.AcceptanceMapError, match="regenerate the map"):
+        acceptance_map.open_acceptance(path)
+
+
 def test_a_read_only_store_is_refused(store, tmp_path):
     path = tmp_path / "m.zarr"
     shutil.copytree(store, path)
