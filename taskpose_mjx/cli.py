@@ -284,6 +284,24 @@ def load_distribution(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndar
         return f["estimate"], f["samples"], weights
 
 
+ROTATION_SET_KEYS = ("estimate", "rotations", "rotation_probs", "translations")
+
+
+def load_rotation_set(path: str | Path) -> tuple[np.ndarray, ...]:
+    """Reads `estimate`, `rotations (R, 3, 3)`, `rotation_probs (R,) or (T, R)`, `translations
+    (T, 3)` and optional `translation_weights (T,)` from an npz file (the factored scorer's form).
+
+    Raises:
+      ValueError: when the file lacks one of the four required arrays.
+    """
+    with np.load(path) as f:
+        missing = [k for k in ROTATION_SET_KEYS if k not in f]
+        if missing:
+            raise ValueError(f"{path} lacks {missing} (has {sorted(f.files)})")
+        weights = f["translation_weights"] if "translation_weights" in f else None
+        return (*(f[k] for k in ROTATION_SET_KEYS), weights)
+
+
 def score_main(argv: list[str] | None = None) -> None:
     """`taskpose-score STORE (DIST.npz | --example) [--p-thres X] [--no-unstable]`."""
     parser = argparse.ArgumentParser(
@@ -291,7 +309,13 @@ def score_main(argv: list[str] | None = None) -> None:
         description="Print P(success) of a pose distribution against an acceptance map.",
     )
     parser.add_argument("store", type=Path, help="acceptance map (Zarr store directory)")
-    parser.add_argument("dist", type=Path, nargs="?", help="npz with estimate, samples[, weights]")
+    parser.add_argument(
+        "dist",
+        type=Path,
+        nargs="?",
+        help="npz with estimate, samples[, weights], or with estimate, rotations, rotation_probs, "
+        "translations[, translation_weights] (a rotation set, scored factored)",
+    )
     parser.add_argument(
         "--example", action="store_true", help="use the bundled cracker-box example distribution"
     )
@@ -303,21 +327,23 @@ def score_main(argv: list[str] | None = None) -> None:
     if (args.dist is None) == (not args.example):
         parser.error("give either DIST.npz or --example")
     from taskpose_mjx.acceptance_map import open_acceptance
+    from taskpose_mjx.rotation_set import success_probability_rotation_set
     from taskpose_mjx.success_probability import success_probability
 
     try:
         amap = open_acceptance(args.store)
-        estimate, samples, weights = load_distribution(
-            example_distribution_path() if args.example else args.dist
-        )
-        p = success_probability(
-            amap.acceptance(count_unstable=not args.no_unstable),
-            amap.grid,
-            estimate,
-            samples,
-            weights,
-            p_thres=args.p_thres,
-        )
+        path = example_distribution_path() if args.example else args.dist
+        acceptance = amap.acceptance(count_unstable=not args.no_unstable)
+        with np.load(path) as f:
+            factored = "rotations" in f
+        if factored:
+            dist = load_rotation_set(path)
+            p = success_probability_rotation_set(acceptance, amap.grid, *dist, args.p_thres)
+        else:
+            estimate, samples, weights = load_distribution(path)
+            p = success_probability(
+                acceptance, amap.grid, estimate, samples, weights, p_thres=args.p_thres
+            )
     except (OSError, ValueError) as e:
         _fail("taskpose-score", e)
     if amap.complete < 1.0:

@@ -17,6 +17,7 @@ from test_sweep import FakeConfig, FakeSimulator, fake_outcome, reference, sweep
 
 from taskpose_mjx import acceptance_map
 from taskpose_mjx.cli import example_distribution_path, load_distribution
+from taskpose_mjx.distributions import from_rotation_set
 from taskpose_mjx.success_probability import success_probability
 from taskpose_mjx.sweep import outcome_config
 
@@ -122,6 +123,30 @@ def test_reopened_in_a_new_process_codes_attrs_and_score_match_memory(store):
             numpy_score(accepted, grid, estimate, samples, weights), abs=1e-6
         )
         assert 0.05 < p_memory < 0.95
+
+
+def test_score_command_takes_a_rotation_set_and_scores_it_factored(store, tmp_path):
+    """An npz with rotations, rotation_probs, translations: the CLI equals the dense scorer."""
+    grid, expected = tiny_grid(), reference(tiny_grid())
+    estimate, _, _ = load_distribution(example_distribution_path())
+    rng = np.random.default_rng(0)
+    rotations = (
+        Rotation.from_matrix(estimate[:3, :3])
+        * Rotation.from_rotvec(rng.normal(size=(300, 3)) * 0.3)
+    ).as_matrix()
+    translations = estimate[:3, 3] + rng.normal(size=(12, 3)) * 0.01
+    probs, t_weights = rng.random((12, 300)), rng.random(12)
+    path = tmp_path / "rotation_set.npz"
+    np.savez(path, estimate=estimate, rotations=rotations, rotation_probs=probs,
+             translations=translations, translation_weights=t_weights)  # fmt: skip
+    out = subprocess.run(
+        [*SCORE, str(store), str(path)], capture_output=True, text=True, check=True
+    ).stdout
+    samples, weights = from_rotation_set(rotations, probs, translations, t_weights)
+    accepted = np.isin(expected, (2, 3))
+    p_dense = float(success_probability(accepted, grid, estimate, samples, weights))
+    assert float(out.split("=")[1]) == pytest.approx(p_dense, abs=1e-4)
+    assert 0.05 < p_dense < 0.95
 
 
 def test_acceptance_and_complete_follow_the_codes(tmp_path):
