@@ -117,8 +117,10 @@ def _kernel(acceptance, grid, estimate, rotations, probs, translations, t_weight
         key_cell, key = jp.unique(flat_r, size=n_r, fill_value=0, return_inverse=True)
         n_keys, key = n_r, key.reshape(-1)
 
-    def rotation_histogram(p_row):  # (R,) -> (keys,), rotations outside the grid dropped
-        return jax.ops.segment_sum(jp.where(in_r, p_row, 0.0), key, num_segments=n_keys)
+    key_in = jp.where(in_r, key, n_keys)  # rotations outside the grid: out of range, dropped
+
+    def rotation_histogram(p_row):  # (R,) -> (keys,)
+        return jax.ops.segment_sum(p_row, key_in, num_segments=n_keys)
 
     def over_rows(f, xs):
         # Rows in batches of ~4 M hypotheses. The loop also keeps the per-rotation cells

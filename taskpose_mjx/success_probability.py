@@ -71,8 +71,11 @@ def _kernel(acceptance, grid, estimate, samples, weights, p_thres, cut):
     if not cut:
         # Without a cut, a gather of the acceptance at each sample's cell replaces the histogram.
         return jp.sum(jp.where(inside, w * table[flat], 0.0)) / total
-    w_in = jp.broadcast_to(jp.where(inside, w, 0.0), flat.shape)
-    cell_p = jax.ops.segment_sum(w_in, flat, num_segments=grid.size) / total
+    # Samples outside the grid get an out-of-range cell, which the scatter drops: the weights
+    # then enter unchanged, and only the cell index depends on the pose arithmetic.
+    cell = jp.where(inside, flat, grid.size)
+    w = jp.broadcast_to(w, flat.shape)
+    cell_p = jax.ops.segment_sum(w, cell, num_segments=grid.size) / total
     return jp.sum(jp.where(cell_p > p_thres, cell_p * table, 0.0))
 
 
