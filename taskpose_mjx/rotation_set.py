@@ -135,13 +135,15 @@ def _kernel(acceptance, grid, estimate, rotations, probs, translations, t_weight
             return jp.einsum("i,ic,c->", scale, rows, rotation_histogram(probs), precision=_HIGHEST)
 
         # The gather over the (T, R) table, row by row.
-        def row_sum(args):
-            cell_t, p_row = args
+        def row_sum(cell_t, p_row):
             acc = table[cell_t * cells_r + flat_r]
             return jp.sum(jp.where(in_r, acc * p_row, 0.0))
 
-        rows_p = jp.broadcast_to(probs, (n_t, n_r)) if shared else probs
-        return jp.sum(scale * over_rows(row_sum, (flat_t, rows_p)))
+        if shared:
+            sums = over_rows(lambda cell_t: row_sum(cell_t, probs), flat_t)
+        else:
+            sums = over_rows(lambda args: row_sum(*args), (flat_t, probs))
+        return jp.sum(scale * sums)
 
     # The cut needs each cell's probability: at the translations' cells, (same-cell matrix) x
     # (rows' rotation histograms), each cell counted at the first translation in it.

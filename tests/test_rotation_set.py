@@ -169,8 +169,9 @@ def test_rows_in_several_batches(seed, monkeypatch):
     assert want[0] != want[1]
 
 
-def test_jit_and_vmap_over_estimates():
-    grid, _, acc, est, rots, probs, trans, tw, _ = random_case(3)  # per-translation rows
+@pytest.mark.parametrize("seed", [3, 5, 2])  # per-translation rows, and shared; both key kinds
+def test_jit_and_vmap_over_estimates(seed):
+    grid, _, acc, est, rots, probs, trans, tw, _ = random_case(seed)
     rng = np.random.default_rng(1)
     nudges = np.tile(np.eye(4, dtype=np.float32), (48, 1, 1))
     nudges[:, :3, :3] = Rotation.from_rotvec(rng.normal(size=(48, 3)) * 0.2).as_matrix()
