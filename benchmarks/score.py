@@ -121,15 +121,20 @@ def make_rotation_set(n_t, n_r, rng):
 
 
 def timed(f, *args, repeats):
-    """(compile_s, result, call_s median of `repeats` blocked calls, stream_s per call)."""
+    """(compile_s, result, call_s median of `repeats` blocked calls, stream_s per call, cpu_s).
+
+    `cpu_s` is the process's CPU time per blocked call (all threads): on a shared machine it
+    says how much work a call is, where wall time also says how busy the machine was.
+    """
     t0 = time.perf_counter()
     result = float(jax.block_until_ready(f(*args)))
     compile_s = time.perf_counter() - t0
-    calls = []
+    calls, cpus = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         jax.block_until_ready(f(*args))
         calls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
     call_s = statistics.median(calls)
     n_stream = int(min(max(5, 0.3 / max(call_s, 1e-6)), 4 * repeats))
     rounds = []
@@ -138,7 +143,7 @@ def timed(f, *args, repeats):
         out = [f(*args) for _ in range(n_stream)]
         jax.block_until_ready(out)
         rounds.append((time.perf_counter() - t0) / n_stream)
-    return compile_s, result, call_s, statistics.median(rounds)
+    return compile_s, result, call_s, statistics.median(rounds), statistics.median(cpus)
 
 
 def read_bandwidth(platform_name: str) -> float:
@@ -146,13 +151,13 @@ def read_bandwidth(platform_name: str) -> float:
     n = (1 << 28) if platform_name == "gpu" else (1 << 26)
     x = jp.ones((n,), jp.float32)
     f = jax.jit(jp.sum)
-    _, _, _, stream = timed(f, x, repeats=10)
+    stream = timed(f, x, repeats=10)[3]
     del x
     return 4 * n / stream
 
 
 def row(kind, name, n, cut, t, nbytes, device, extra=None):
-    compile_s, p, call_s, stream_s = t
+    compile_s, p, call_s, stream_s, cpu_s = t
     rate = nbytes / stream_s
     out = {
         "kind": kind,
@@ -162,6 +167,7 @@ def row(kind, name, n, cut, t, nbytes, device, extra=None):
         "compile_s": compile_s,
         "call_ms": call_s * 1e3,
         "stream_ms": stream_s * 1e3,
+        "cpu_ms": cpu_s * 1e3,
         "bytes": nbytes,
         "bytes_per_s": rate,
         "nominal_fraction": rate / device["nominal_bandwidth"]
@@ -321,16 +327,18 @@ def print_tables(results):
         f"{dev['measured_read_bandwidth'] / 1e12:.3f} TB/s\n"
     )
     print(
-        "| kernel | samples | p_thres | compile (s) | call (ms) | stream (ms) | GB/s | of nominal | P |"
+        "| kernel | samples | p_thres | compile (s) | call (ms) | stream (ms) | CPU time (ms) "
+        "| GB/s | of nominal | P |"
     )
-    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for r in results["dense"] + results["batch"]:
         frac = r["nominal_fraction"]
         name = r["variant"] + (" (vmap 1,024 x 10 K)" if r["kind"] == "batch" else "")
         print(
             f"| {name} | {r['n']:,} | {r['p_thres']:g} | {r['compile_s']:.2f} | "
-            f"{r['call_ms']:.3f} | {r['stream_ms']:.3f} | {r['bytes_per_s'] / 1e9:.1f} | "
-            f"{'-' if frac is None else f'{frac:.0%}'} | {r['p']:.5f} |"
+            f"{r['call_ms']:.3f} | {r['stream_ms']:.3f} | {r['cpu_ms']:.3f} | "
+            f"{r['bytes_per_s'] / 1e9:.1f} | {'-' if frac is None else f'{frac:.0%}'} | "
+            f"{r['p']:.5f} |"
         )
     if results["numpy"]:
         print("\n| samples | numpy (ms) | P numpy |\n| ---: | ---: | ---: |")
@@ -339,14 +347,14 @@ def print_tables(results):
     if results["factored"]:
         print(
             "\n| factored (T x R) | grid | probabilities | p_thres | compile (s) | call (ms) |"
-            " stream (ms) | GB/s | P |"
+            " stream (ms) | CPU time (ms) | GB/s | P |"
         )
-        print("| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |")
+        print("| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
         for r in results["factored"]:
             print(
                 f"| {r['T']} x {r['R']:,} | {r['grid']} | {r['probs']} | {r['p_thres']:g} | "
                 f"{r['compile_s']:.2f} | {r['call_ms']:.3f} | {r['stream_ms']:.3f} | "
-                f"{r['bytes_per_s'] / 1e9:.1f} | {r['p']:.5f} |"
+                f"{r['cpu_ms']:.3f} | {r['bytes_per_s'] / 1e9:.1f} | {r['p']:.5f} |"
             )
         worst = max(r["diff"] for r in results["factored_check"])
         print(f"\nFactored against dense on materialised poses (100 x 2,000): max diff {worst:.1e}")
