@@ -191,6 +191,8 @@ def bench_dense(args, device, variants, rng, results):
         ref = {}
         for cut in (False, True):
             for name in variants:
+                if cut and name in score_variants.GATHER_ONLY:
+                    continue
                 f = score_variants.VARIANTS[name]
                 try:
                     t = timed(f, acc, grid, est_d, s_d, w_d, P_THRES, cut, repeats=args.repeats)

@@ -26,6 +26,8 @@ from taskpose_mjx.success_probability import _kernel as package_kernel
 VARIANTS: dict[str, Callable] = {}
 # Variants that need a GPU (Pallas' Triton backend); `interpret=True` runs them on the CPU, slowly.
 GPU_ONLY: set[str] = set()
+# Variants whose `p_thres` path is the package's (only the gather path differs): not timed twice.
+GATHER_ONLY: set[str] = {"xla_u8", "xla_rows"}
 
 
 def _register(name: str, gpu_only: bool = False):
