@@ -49,6 +49,12 @@ def test_an_ry_limit_above_pi_over_2_is_clamped_with_a_warning():
     assert g == ErrorGrid((0.0,) * 3, 0.01, (math.pi, math.pi / 2, math.pi), math.pi / 8)
     with pytest.warns(UserWarning, match="ry limit 2"):
         assert ErrorGrid((0.0,) * 3, 0.01, (0.0, 2.0, 0.0), math.pi / 8).shape[4] == 9
+    # Said once: the same construction again (e.g. every store reopened) does not repeat it.
+    with warnings.catch_warnings(record=True) as said:
+        warnings.simplefilter("default")
+        for _ in range(3):
+            ErrorGrid.from_attrs({**g.to_attrs(), "r_limits": [math.pi, math.pi, math.pi]})
+    assert len(said) == 1 and "clamped to pi/2" in str(said[0].message)
     # pi/2 as written in a config (1.5708) is pi/2, without a warning.
     with warnings.catch_warnings():
         warnings.simplefilter("error")
