@@ -22,6 +22,7 @@ row shares the third row's 32-byte memory sector). Prints markdown tables last.
 """
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -296,29 +297,39 @@ def bench_factored(args, device, rng, results):
     est, rots, shared, per_row, trans, tw = make_rotation_set(n_t, n_r, rng)
     d = [jax.device_put(x) for x in (est, rots, shared, per_row, trans, tw)]
     est_d, rots_d, shared_d, per_d, trans_d, tw_d = d
+    # `rows`: the package's (T, R) loops over batches of rows (lax.map); `fused` the same as one
+    # vmapped expression, which XLA may fuse with the per-rotation arithmetic (slow on the CPU).
+    forms = ("rows", "fused") if args.variants else ("rows",)
     for grid_name, grid in (("grasp", GRASP_GRID), ("fine", FINE_GRID)):
         acc = jp.asarray(rng.random(grid.shape) < 0.5)
         for probs_name, probs in (("shared", shared_d), ("per_translation", per_d)):
             for cut in (False, True):
-                nbytes = rots.nbytes + probs.nbytes + trans.nbytes + tw.nbytes
-                args_f = (acc, grid, est_d, rots_d, probs, trans_d, tw_d, P_THRES, cut)
-                try:
-                    t = timed(factored_kernel, *args_f, repeats=args.repeats)
-                except Exception as err:
-                    results["errors"].append(
-                        {"factored": (grid_name, probs_name, cut), "error": repr(err)[:2000]}
+                for form in forms:
+                    if form == "fused" and probs_name == "shared":
+                        continue  # shared rows have no (T, R) loop on these grids
+                    nbytes = rots.nbytes + probs.nbytes + trans.nbytes + tw.nbytes
+                    args_f = (acc, grid, est_d, rots_d, probs, trans_d, tw_d, P_THRES, cut)
+                    kernel = functools.partial(factored_kernel, row_loop=form == "rows")
+                    try:
+                        t = timed(kernel, *args_f, repeats=args.repeats)
+                    except Exception as err:
+                        results["errors"].append(
+                            {
+                                "factored": (grid_name, probs_name, cut, form),
+                                "error": repr(err)[:2000],
+                            }
+                        )
+                        traceback.print_exc()
+                        continue
+                    r = row("factored", form, n_t * n_r, cut, t, nbytes, device)
+                    r.update(grid=grid_name, probs=probs_name, T=n_t, R=n_r)
+                    results["factored"].append(r)
+                    print(
+                        f"factored {form:>5} {grid_name:>5} {probs_name:>15} cut={cut!s:5} "
+                        f"compile {t[0]:6.2f} s  call {t[2] * 1e3:8.3f} ms  "
+                        f"stream {t[3] * 1e3:8.3f} ms  P={t[1]:.5f}",
+                        flush=True,
                     )
-                    traceback.print_exc()
-                    continue
-                r = row("factored", "xla", n_t * n_r, cut, t, nbytes, device)
-                r.update(grid=grid_name, probs=probs_name, T=n_t, R=n_r)
-                results["factored"].append(r)
-                print(
-                    f"factored {grid_name:>5} {probs_name:>15} cut={cut!s:5} "
-                    f"compile {t[0]:6.2f} s  call {t[2] * 1e3:8.3f} ms  "
-                    f"stream {t[3] * 1e3:8.3f} ms  P={t[1]:.5f}",
-                    flush=True,
-                )
 
 
 def print_tables(results):
@@ -348,13 +359,14 @@ def print_tables(results):
             print(f"| {r['n']:,} | {r['ms']:.1f} | {r['p']:.5f} |")
     if results["factored"]:
         print(
-            "\n| factored (T x R) | grid | probabilities | p_thres | compile (s) | call (ms) |"
+            "\n| factored (T x R) | form | grid | probabilities | p_thres | compile (s) | call (ms) |"
             " stream (ms) | CPU time (ms) | GB/s | P |"
         )
-        print("| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+        print("| --- | --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
         for r in results["factored"]:
             print(
-                f"| {r['T']} x {r['R']:,} | {r['grid']} | {r['probs']} | {r['p_thres']:g} | "
+                f"| {r['T']} x {r['R']:,} | {r['variant']} | {r['grid']} | {r['probs']} | "
+                f"{r['p_thres']:g} | "
                 f"{r['compile_s']:.2f} | {r['call_ms']:.3f} | {r['stream_ms']:.3f} | "
                 f"{r['cpu_ms']:.3f} | {r['bytes_per_s'] / 1e9:.1f} | {r['p']:.5f} |"
             )

@@ -90,8 +90,21 @@ def success_probability_rotation_set(
     return _kernel(jp.asarray(acceptance), grid, *args[1:], p_thres, cut)
 
 
-@functools.partial(jax.jit, static_argnames=("grid", "cut"))
-def _kernel(acceptance, grid, estimate, rotations, probs, translations, t_weights, p_thres, cut):
+@functools.partial(jax.jit, static_argnames=("grid", "cut", "row_loop"))
+def _kernel(
+    acceptance,
+    grid,
+    estimate,
+    rotations,
+    probs,
+    translations,
+    t_weights,
+    p_thres,
+    cut,
+    row_loop=True,
+):
+    # `row_loop=False` maps over rows with vmap instead (one fused loop): kept for benchmarks.py,
+    # which times both on each device.
     estimate, probs = jp.asarray(estimate), jp.asarray(probs)
     arrays = [rotations, probs, translations] + ([] if t_weights is None else [t_weights])
     dtype = jp.promote_types(jp.result_type(*arrays), float)
@@ -126,6 +139,8 @@ def _kernel(acceptance, grid, estimate, rotations, probs, translations, t_weight
         # Rows in batches of ~4 M hypotheses. The loop also keeps the per-rotation cells
         # materialised: fused into a (T, R) loop, XLA would redo each rotation's pose arithmetic
         # once per translation, the O(T * R) work this kernel exists to avoid.
+        if not row_loop:
+            return jax.vmap(f)(xs)
         return jax.lax.map(f, xs, batch_size=max(1, min(n_t, ROW_BATCH // n_r)))
 
     if not cut:
