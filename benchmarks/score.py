@@ -181,20 +181,33 @@ def row(kind, name, n, cut, t, nbytes, device, extra=None):
     return out
 
 
-def bench_dense(args, device, variants, rng, results):
+def bench_dense(args, device, variants, rng, results, save):
+    """Every variant at every size; variants in turn (XLA first), saving after each, so that a
+    candidate that crashes the process (a Triton build, say) leaves the others' numbers."""
     grid = GRASP_GRID
     acc = jp.asarray(rng.random(grid.shape) < 0.5)
     acc_np = np.asarray(acc, np.float64)
+    cases = {}
     for e in range(3, args.max_exp + 1):
-        n = 10**e
-        est, samples, w = make_case(n, rng)
-        est_d, s_d, w_d = (jax.device_put(x) for x in (est, samples, w))
-        ref = {}
-        for cut in (False, True):
-            for name in variants:
+        est, samples, w = make_case(10**e, rng)
+        cases[10**e] = (est, samples, w, *(jax.device_put(x) for x in (est, samples, w)))
+    for n, (est, samples, w, *_) in cases.items():
+        if n > 10**args.numpy_max_exp:
+            break
+        times = []
+        for _ in range(max(3, min(args.repeats, 10))):
+            t0 = time.perf_counter()
+            p_np = numpy_probability(acc_np, grid, est, samples, w)
+            times.append(time.perf_counter() - t0)
+        results["numpy"].append({"n": n, "ms": statistics.median(times) * 1e3, "p": p_np})
+        print(f"numpy n={n:>10,} {statistics.median(times) * 1e3:.1f} ms  P={p_np:.5f}")
+    first = {}
+    for name in variants:
+        f = score_variants.VARIANTS[name]
+        for n, (_, samples, w, est_d, s_d, w_d) in cases.items():
+            for cut in (False, True):
                 if cut and name in score_variants.GATHER_ONLY:
                     continue
-                f = score_variants.VARIANTS[name]
                 try:
                     t = timed(f, acc, grid, est_d, s_d, w_d, P_THRES, cut, repeats=args.repeats)
                 except Exception as err:  # a candidate that does not build here is recorded
@@ -203,9 +216,9 @@ def bench_dense(args, device, variants, rng, results):
                     )
                     traceback.print_exc()
                     continue
-                ref.setdefault(cut, t[1])
+                first.setdefault((n, cut), t[1])
                 r = row("dense", name, n, cut, t, samples.nbytes + w.nbytes, device)
-                r["diff_to_first"] = abs(t[1] - ref[cut])
+                r["diff_to_first"] = abs(t[1] - first[n, cut])
                 results["dense"].append(r)
                 print(
                     f"dense {name:>14} n={n:>10,} cut={cut!s:5} compile {t[0]:6.2f} s  "
@@ -213,18 +226,10 @@ def bench_dense(args, device, variants, rng, results):
                     f"{r['bytes_per_s'] / 1e9:7.1f} GB/s  P={t[1]:.5f}",
                     flush=True,
                 )
-        if e <= args.numpy_max_exp:
-            reps = max(3, min(args.repeats, 10))
-            times = []
-            for _ in range(reps):
-                t0 = time.perf_counter()
-                p_np = numpy_probability(acc_np, grid, est, samples, w)
-                times.append(time.perf_counter() - t0)
-            results["numpy"].append({"n": n, "ms": statistics.median(times) * 1e3, "p": p_np})
-            print(f"numpy n={n:>10,} {statistics.median(times) * 1e3:.1f} ms  P={p_np:.5f}")
+        save()
 
 
-def bench_batch(args, device, variants, rng, results):
+def bench_batch(args, device, variants, rng, results, save):
     grid = GRASP_GRID
     acc = jp.asarray(rng.random(grid.shape) < 0.5)
     est, samples, w = make_case(10_000, rng)
@@ -259,6 +264,7 @@ def bench_batch(args, device, variants, rng, results):
             f"stream {t[3] * 1e3:8.3f} ms  ({1024e4 / t[3] / 1e9:.1f} G scores/s)",
             flush=True,
         )
+        save()
 
 
 def bench_factored(args, device, rng, results):
@@ -353,6 +359,9 @@ def print_tables(results):
             f"{r['bytes_per_s'] / 1e9:.1f} | {'-' if frac is None else f'{frac:.0%}'} | "
             f"{r['p']:.5f} |"
         )
+    for r in results["dense"] + results["batch"]:
+        if r["diff_to_first"] > 1e-4:  # a candidate that gives another answer is no candidate
+            print(f"DISAGREES: {r['variant']} at {r['n']:,} p_thres {r['p_thres']:g}: {r['p']:.6f}")
     if results["numpy"]:
         print("\n| samples | numpy (ms) | P numpy |\n| ---: | ---: | ---: |")
         for r in results["numpy"]:
@@ -423,11 +432,9 @@ def main():
             args.out.parent.mkdir(parents=True, exist_ok=True)
             args.out.write_text(json.dumps(results, indent=1))
 
-    bench_dense(args, info, names, rng, results)
-    save()
+    bench_dense(args, info, names, rng, results, save)
     if not args.skip_batch:
-        bench_batch(args, info, names, rng, results)
-        save()
+        bench_batch(args, info, names, rng, results, save)
     if not args.skip_factored:
         bench_factored(args, info, rng, results)
     results["device"]["load_average_end"] = list(os.getloadavg())
