@@ -232,7 +232,8 @@ def _pallas_variant(block: int, num_warps: int, interpret: bool = False) -> Call
     return jax.jit(f, static_argnames=("grid", "cut"))
 
 
-for _block, _warps in ((1024, 4), (2048, 4), (4096, 8)):
+# Samples per thread = block / (32 * warps): 2, 4 and 8 (each sample keeps ~40 values live).
+for _block, _warps in ((256, 4), (1024, 8), (1024, 4)):
     _register(f"pallas_{_block}_{_warps}", gpu_only=True)(_pallas_variant(_block, _warps))
 
 
