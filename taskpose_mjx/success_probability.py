@@ -59,8 +59,9 @@ def success_probability(
 
 @functools.partial(jax.jit, static_argnames=("grid", "cut"))
 def _kernel(acceptance, grid, estimate, samples, weights, p_thres, cut):
-    # One pass over the samples: pose arithmetic, cell index and gather (or scatter) fuse into one
-    # loop; nothing of size N is written. Weights are normalised by their sum at the end.
+    # One pass over the samples: pose arithmetic, cell index and gather (or the scatter's index)
+    # fuse into one loop, so no per-sample error or index array is written. Weights are
+    # normalised by their sum at the end.
     flat, inside = sample_cells(grid, estimate, samples)
     dtype = jp.promote_types(
         jp.result_type(samples, *([] if weights is None else [weights])), float
