@@ -11,6 +11,7 @@ Prints a markdown table last and writes it (and a JSON of every number) to --out
 
 import argparse
 import dataclasses
+import importlib.resources
 import json
 import math
 import os
@@ -24,17 +25,17 @@ import jax
 import numpy as np
 import yaml
 
-from taskpose_mjx import objects
-from taskpose_mjx.grid import ErrorGrid
-from taskpose_mjx.simulate import MjxSimulator, NativeSimulator
-from taskpose_mjx.sweep import run_sweep
-from taskpose_mjx.tasks import grasp
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.sim import objects
+from taskpose_mjx.sim.boundary import MjxSimulator, NativeSimulator
+from taskpose_mjx.sim.sweep import run_sweep
+from taskpose_mjx.sim.tasks import grasp
 
 CODES = ("failure", "success", "unstable", "invalid")
 
 
 def default_grid() -> ErrorGrid:
-    conf = Path(grasp.__file__).parents[1] / "conf" / "grid" / "grasp.yaml"
+    conf = importlib.resources.files("taskpose_mjx.conf") / "grid" / "grasp.yaml"
     return ErrorGrid(**yaml.safe_load(conf.read_text()))
 
 

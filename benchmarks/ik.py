@@ -17,8 +17,8 @@ import time
 import jax
 import numpy as np
 
-from taskpose_mjx.grid import ErrorGrid
-from taskpose_mjx.tasks import ik
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.sim.tasks import ik
 
 IK_GRID = ErrorGrid((0.3, 0.3, 0.3), 0.1, (np.pi, np.pi, np.pi), np.pi / 8)
 

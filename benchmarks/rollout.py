@@ -10,6 +10,7 @@ the default grasp grid. Prints a markdown table (also written to --out when give
 
 import argparse
 import dataclasses
+import importlib.resources
 import os
 import time
 from pathlib import Path
@@ -19,15 +20,15 @@ import mujoco
 import numpy as np
 import yaml
 
-from taskpose_mjx import objects
-from taskpose_mjx.grid import ErrorGrid
-from taskpose_mjx.scene import build_model
-from taskpose_mjx.simulate import MjxSimulator, NativeSimulator
-from taskpose_mjx.tasks import grasp, grasp_native
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.sim import objects
+from taskpose_mjx.sim.boundary import MjxSimulator, NativeSimulator
+from taskpose_mjx.sim.scenes.grasp import build_model
+from taskpose_mjx.sim.tasks import grasp, grasp_native
 
 
 def grid_errors(n: int, seed: int = 0) -> np.ndarray:
-    conf = Path(grasp.__file__).parents[1] / "conf" / "grid" / "grasp.yaml"
+    conf = importlib.resources.files("taskpose_mjx.conf") / "grid" / "grasp.yaml"
     grid = ErrorGrid(**yaml.safe_load(conf.read_text()))
     return grid.errors(np.random.default_rng(seed).integers(0, grid.size, n))
 

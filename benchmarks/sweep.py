@@ -22,9 +22,9 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from taskpose_mjx.grid import ErrorGrid
-from taskpose_mjx.sweep import run_sweep
-from taskpose_mjx.tasks import grasp
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.sim.sweep import run_sweep
+from taskpose_mjx.sim.tasks import grasp
 
 STEP = math.pi / 12
 

@@ -1,8 +1,8 @@
 """taskpose_mjx: task success probability under multi-modal object pose uncertainty."""
 
-from taskpose_mjx.acceptance_map import AcceptanceMap, open_acceptance
-from taskpose_mjx.grid import ErrorGrid
-from taskpose_mjx.success_probability import success_probability
+from taskpose_mjx.core.acceptance_map import AcceptanceMap, open_acceptance
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.core.success_probability import success_probability
 
 __version__ = "0.1.0"
 

@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from taskpose_mjx.grid import ErrorGrid
-from taskpose_mjx.sweep import RandomizeConfig, physics_draws
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.sim.sweep import RandomizeConfig, physics_draws
 
 TASK_KEYS = ("task", "object", "gripper", "sim")
 GRID_KEYS = ("t_limits", "t_step", "r_limits", "r_step")
@@ -37,7 +37,7 @@ class SweepJob:
     """Everything `taskpose-sweep` needs, validated.
 
     Attributes:
-      task_module: the task module (`taskpose_mjx.tasks.<task>`), providing `make_simulator`.
+      task_module: the task module (`taskpose_mjx.sim.tasks.<task>`), providing `make_simulator`.
       task_config: its frozen config.
       grid: the error grid.
       store: the store path.
@@ -93,10 +93,10 @@ def _randomize(d: Mapping) -> tuple[dict, RandomizeConfig]:
 def _task_config(d: Mapping, task_name: str) -> tuple[ModuleType, Any]:
     d, _ = _randomize(d)
     try:
-        module = importlib.import_module(f"taskpose_mjx.tasks.{task_name}")
+        module = importlib.import_module(f"taskpose_mjx.sim.tasks.{task_name}")
     except ModuleNotFoundError:
         raise ConfigError(
-            f"task {task_name!r} has no module taskpose_mjx.tasks.{task_name}"
+            f"task {task_name!r} has no module taskpose_mjx.sim.tasks.{task_name}"
         ) from None
     try:
         return module, module.config_from_dict({k: d[k] for k in TASK_KEYS})
@@ -153,8 +153,12 @@ def _resolved(cfg: Any) -> tuple[dict, str]:
 
 
 def _sweep_app(cfg: Any) -> None:
-    from taskpose_mjx.acceptance_map import AcceptanceMapError, check_resumable, open_acceptance
-    from taskpose_mjx.sweep import outcome_config, run_sweep
+    from taskpose_mjx.core.acceptance_map import (
+        AcceptanceMapError,
+        check_resumable,
+        open_acceptance,
+    )
+    from taskpose_mjx.sim.sweep import outcome_config, run_sweep
 
     try:
         job = sweep_job(*_resolved(cfg))
@@ -198,7 +202,7 @@ def _render_app(cfg: Any) -> None:
         _, task_config = _task_config(d, task_name)
     except Exception as e:  # noqa: BLE001 - any config failure becomes the one-line message
         _fail("taskpose-render", e)
-    from taskpose_mjx.render import render_rollout
+    from taskpose_mjx.sim.render import render_rollout
 
     frames = render_rollout(
         task_config, error, Path(d["out_dir"]), width=int(d["width"]), height=int(d["height"])
@@ -214,7 +218,8 @@ def _evaluate_app(cfg: Any) -> None:
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import OmegaConf
 
-    from taskpose_mjx import experiment, experiment_ik
+    from taskpose_mjx.evaluation.experiments import grasp as experiment
+    from taskpose_mjx.evaluation.experiments import ik as experiment_ik
 
     d = OmegaConf.to_container(cfg, resolve=True)
     del d["task"]  # the experiments build their task configs per object
@@ -243,7 +248,7 @@ def _hydra_main(app: Any, config_name: str) -> None:
     import hydra
 
     # An absolute file path: the package's conf/ is data, not an importable module.
-    conf = str(Path(__file__).with_name("conf"))
+    conf = str(resources.files("taskpose_mjx.conf"))
     hydra.main(version_base=None, config_path=conf, config_name=config_name)(app)()
 
 
@@ -267,7 +272,7 @@ def evaluate_main() -> None:
 
 def example_distribution_path(name: str = "cracker_box") -> Path:
     """Path of a bundled example pose distribution (npz with estimate, samples, weights)."""
-    return Path(str(resources.files("taskpose_mjx") / "assets" / "examples" / f"{name}.npz"))
+    return Path(str(resources.files("taskpose_mjx.assets") / "examples" / f"{name}.npz"))
 
 
 def load_distribution(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -302,8 +307,8 @@ def score_main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if (args.dist is None) == (not args.example):
         parser.error("give either DIST.npz or --example")
-    from taskpose_mjx.acceptance_map import open_acceptance
-    from taskpose_mjx.success_probability import success_probability
+    from taskpose_mjx.core.acceptance_map import open_acceptance
+    from taskpose_mjx.core.success_probability import success_probability
 
     try:
         amap = open_acceptance(args.store)

@@ -15,10 +15,10 @@ import xarray as xr
 from scipy.spatial.transform import Rotation
 from test_sweep import FakeConfig, FakeSimulator, fake_outcome, reference, sweep, tiny_grid
 
-from taskpose_mjx import acceptance_map
 from taskpose_mjx.cli import example_distribution_path, load_distribution
-from taskpose_mjx.success_probability import success_probability
-from taskpose_mjx.sweep import outcome_config
+from taskpose_mjx.core import acceptance_map
+from taskpose_mjx.core.success_probability import success_probability
+from taskpose_mjx.sim.sweep import outcome_config
 
 SCORE = [
     sys.executable,
@@ -96,7 +96,7 @@ def test_reopened_in_a_new_process_codes_attrs_and_score_match_memory(store):
     grid = tiny_grid()
     expected = reference(grid)  # the in-memory outcomes
     code = (
-        "import hashlib, json, sys; from taskpose_mjx.acceptance_map import open_acceptance; "
+        "import hashlib, json, sys; from taskpose_mjx.core.acceptance_map import open_acceptance; "
         f"m = open_acceptance({str(store)!r}); o = m.outcome[...]; "
         "print(json.dumps({'sha': hashlib.sha256(o.tobytes()).hexdigest(), 'shape': o.shape, "
         "'complete': m.complete, 'attrs': m.attrs}))"

@@ -7,11 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from taskpose_mjx import acceptance_map
 from taskpose_mjx.cli import ConfigError, grid_from_dict, sweep_job
-from taskpose_mjx.tasks import grasp
+from taskpose_mjx.core import acceptance_map
+from taskpose_mjx.sim.tasks import grasp
 
-CONF = Path(grasp.__file__).parents[1] / "conf"
 GRID = {
     "t_limits": [0.02, 0.02, 0.0],
     "t_step": 0.01,
@@ -108,9 +107,12 @@ def test_score_errors_are_one_line(tmp_path):
 
 
 def test_bundled_example_regenerates_from_its_seed():
+    import importlib.resources
     import importlib.util
 
-    path = Path(grasp.__file__).parents[1] / "assets" / "examples" / "make_examples.py"
+    path = Path(
+        str(importlib.resources.files("taskpose_mjx.assets") / "examples" / "make_examples.py")
+    )
     spec = importlib.util.spec_from_file_location("make_examples", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -124,8 +126,8 @@ def test_bundled_example_regenerates_from_its_seed():
 
 @pytest.mark.slow  # one to two minutes on 2 cores: three process-pool start-ups
 def test_native_sweep_from_the_command_line_resumes_and_matches_simulate(tmp_path):
-    from taskpose_mjx import simulate
-    from taskpose_mjx.sweep import outcome_config
+    from taskpose_mjx.sim import boundary as simulate
+    from taskpose_mjx.sim.sweep import outcome_config
 
     tiny = ["grid.t_limits=[0,0,0]", f"grid.r_limits=[0,0,{np.pi}]", f"grid.r_step={np.pi / 6}"]
     command = [*SWEEP, "sim=native", "progress=false", *tiny]

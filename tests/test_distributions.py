@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx import distributions
+from taskpose_mjx.core import distributions
 
 
 @pytest.fixture

@@ -11,9 +11,12 @@ import pytest
 import yaml
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx import ErrorGrid, experiment, objects, policies, trials
-from taskpose_mjx.scene import build_model
-from taskpose_mjx.tasks import grasp, grasp_native
+from taskpose_mjx import ErrorGrid
+from taskpose_mjx.evaluation import policies, trials
+from taskpose_mjx.evaluation.experiments import grasp as experiment
+from taskpose_mjx.sim import objects
+from taskpose_mjx.sim.scenes.grasp import build_model
+from taskpose_mjx.sim.tasks import grasp, grasp_native
 
 
 def errors_numpy(estimate, samples):
@@ -23,7 +26,7 @@ def errors_numpy(estimate, samples):
 
 
 def test_evaluate_yaml_is_the_default_config():
-    text = resources.files("taskpose_mjx").joinpath("conf/evaluate.yaml").read_text()
+    text = resources.files("taskpose_mjx.conf").joinpath("evaluate.yaml").read_text()
     d = yaml.safe_load(text)
     d.pop("defaults"), d.pop("hydra")
     assert experiment.config_from_dict(d) == experiment.default_config()

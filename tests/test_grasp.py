@@ -17,9 +17,11 @@ import pytest
 import yaml
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx import objects, scene, simulate
-from taskpose_mjx.tasks import grasp, grasp_native
-from taskpose_mjx.tasks.grasp import FAILURE, INVALID, SUCCESS, UNSTABLE, Measures
+from taskpose_mjx.sim import boundary as simulate
+from taskpose_mjx.sim import objects
+from taskpose_mjx.sim.scenes import grasp as scene
+from taskpose_mjx.sim.tasks import grasp, grasp_native
+from taskpose_mjx.sim.tasks.grasp import FAILURE, INVALID, SUCCESS, UNSTABLE, Measures
 
 OBJECTS = objects.PROCEDURAL_OBJECTS
 YCB = Path(__file__).resolve().parents[2] / "shared" / "ycb"
@@ -39,7 +41,7 @@ def native_codes(cfg: grasp.GraspConfig, errors) -> np.ndarray:
 
 
 def _yaml(group: str, name: str) -> dict:
-    path = importlib.resources.files("taskpose_mjx") / "conf" / group / f"{name}.yaml"
+    path = importlib.resources.files("taskpose_mjx.conf") / group / f"{name}.yaml"
     return yaml.safe_load(path.read_text())
 
 

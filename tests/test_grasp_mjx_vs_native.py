@@ -1,6 +1,7 @@
 """MJX (impl=jax, impl=warp) against native MuJoCo on the same cells of the cracker box grasp."""
 
 import dataclasses
+import importlib.resources
 
 import jax
 import jax.numpy as jp
@@ -10,9 +11,11 @@ import pytest
 import yaml
 from mujoco import mjx
 
-from taskpose_mjx import objects, scene, simulate
-from taskpose_mjx.grid import ErrorGrid
-from taskpose_mjx.tasks import grasp, grasp_native
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.sim import boundary as simulate
+from taskpose_mjx.sim import objects
+from taskpose_mjx.sim.scenes import grasp as scene
+from taskpose_mjx.sim.tasks import grasp, grasp_native
 
 # Cells of every kind: success, both sides of the closing-axis boundary, a turned and a shifted
 # grasp, the 180-degree symmetric grasp, and an invalid pre-grasp.
@@ -51,9 +54,8 @@ def _confusion(native, other) -> np.ndarray:
 
 
 def _grid_cells(n: int, seed: int = 0) -> np.ndarray:
-    conf = grasp.__file__.replace("tasks/grasp.py", "conf/grid/grasp.yaml")
-    with open(conf) as f:
-        grid = ErrorGrid(**yaml.safe_load(f))
+    conf = importlib.resources.files("taskpose_mjx.conf") / "grid" / "grasp.yaml"
+    grid = ErrorGrid(**yaml.safe_load(conf.read_text()))
     cells = np.random.default_rng(seed).choice(grid.size, n, replace=False)
     return grid.errors(cells)
 

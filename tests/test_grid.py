@@ -14,7 +14,7 @@ DEG15 = math.radians(15)
 
 
 def load(name):
-    text = resources.files("taskpose_mjx").joinpath(f"conf/grid/{name}.yaml").read_text()
+    text = resources.files("taskpose_mjx.conf").joinpath(f"grid/{name}.yaml").read_text()
     return ErrorGrid(**yaml.safe_load(text))
 
 

@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx import kinematics, open_acceptance
-from taskpose_mjx.tasks import ik
+from taskpose_mjx import open_acceptance
+from taskpose_mjx.sim.tasks import ik
+from taskpose_mjx.sim.tasks.ik import closed_form as kinematics
 
 
 @pytest.fixture(scope="module")
@@ -216,8 +217,8 @@ def test_taskpose_sweep_task_ik_end_to_end(tmp_path):
 
 
 def test_approach_trials_shrink_with_distance_and_keep_the_symmetry():
-    from taskpose_mjx import experiment_ik
-    from taskpose_mjx.error_space import sample_errors
+    from taskpose_mjx.core.error_space import sample_errors
+    from taskpose_mjx.evaluation.experiments import ik as experiment_ik
 
     cfg = experiment_ik.ApproachConfig(resolve_rate=0.0)  # never resolved: modes stay
     trial = experiment_ik.make_approach("cracker_box", (0, 0, 0), cfg)

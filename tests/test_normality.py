@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from taskpose_mjx import normality
+from taskpose_mjx.evaluation import normality
 
 # Fisher's iris data, the first 50 rows (setosa), columns Sepal.Length and Sepal.Width, as in R's
 # `iris[1:50, 1:2]`.

@@ -2,6 +2,7 @@
 
 import dataclasses
 import hashlib
+import importlib.resources
 import json
 from pathlib import Path
 
@@ -12,7 +13,7 @@ import yaml
 from scipy.spatial import ConvexHull, Delaunay
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx import objects
+from taskpose_mjx.sim import objects
 
 YCB = Path(__file__).resolve().parents[2] / "shared" / "ycb"
 # Yaw that aligns each real google_16k mesh with its stand-in (the mustard bottle stands turned).
@@ -172,7 +173,7 @@ def test_model_arrays_are_read_only(models):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_default_config_round_trips_with_yaml(name):
-    path = Path(objects.__file__).parent / "conf" / "object" / f"{name}.yaml"
+    path = importlib.resources.files("taskpose_mjx.conf") / "object" / f"{name}.yaml"
     raw = yaml.safe_load(path.read_text())
     cfg = objects.default_config(name)
     assert objects.config_from_dict(raw) == cfg

@@ -19,8 +19,8 @@ from matplotlib.figure import Figure
 from scipy.spatial.transform import Rotation
 
 from taskpose_mjx import plotting
-from taskpose_mjx.acceptance_map import create_or_resume, iter_chunks, open_acceptance
-from taskpose_mjx.grid import ErrorGrid
+from taskpose_mjx.core.acceptance_map import create_or_resume, iter_chunks, open_acceptance
+from taskpose_mjx.core.grid import ErrorGrid
 
 DPI = 40
 STEP = math.radians(15)

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx import ErrorGrid, policies
+from taskpose_mjx import ErrorGrid
+from taskpose_mjx.evaluation import policies
 
 GRID = ErrorGrid((0.02, 0.02, 0.0), 0.01, (0.0, 0.0, math.pi), math.pi / 2)  # (5, 5, 1, 1, 1, 4)
 

@@ -14,8 +14,8 @@ import numpy as np
 
 SCRIPT = """
 import sys
-from taskpose_mjx.render import render_rollout
-from taskpose_mjx.tasks import grasp
+from taskpose_mjx.sim.render import render_rollout
+from taskpose_mjx.sim.tasks import grasp
 frames = render_rollout(grasp.default_config("mug"), [0, 0, 0, 0, 0, 0], sys.argv[1],
                         width=160, height=120, every=100)
 print(len(frames))

@@ -6,8 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from taskpose_mjx import objects, scene
-from taskpose_mjx.scene import GripperConfig, SimConfig
+from taskpose_mjx.sim import objects
+from taskpose_mjx.sim.scenes import grasp as scene
+from taskpose_mjx.sim.scenes.grasp import GripperConfig, SimConfig
 
 OBJECTS = ("cracker_box", "mustard_bottle", "bleach_cleanser", "bowl", "mug")
 

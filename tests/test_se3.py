@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx import se3
+from taskpose_mjx.core import se3
 
 
 @pytest.fixture

@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from taskpose_mjx import ErrorGrid, success_probability
-from taskpose_mjx.error_space import cell_probabilities
+from taskpose_mjx.core.error_space import cell_probabilities
 
 
 def reference_probability(acceptance, limits, steps, estimate, samples, weights, p_thres):

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from taskpose_mjx import acceptance_map
-from taskpose_mjx.grid import ErrorGrid
-from taskpose_mjx.sweep import (
+from taskpose_mjx.core import acceptance_map
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.sim.sweep import (
     RandomizeConfig,
     majority_code,
     outcome_config,

@@ -10,8 +10,8 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon, Rectangle  # noqa: E402
 from scipy.spatial import ConvexHull  # noqa: E402
 
-from taskpose_mjx import objects  # noqa: E402
-from taskpose_mjx.tasks import ik  # noqa: E402
+from taskpose_mjx.sim import objects  # noqa: E402
+from taskpose_mjx.sim.tasks import ik  # noqa: E402
 
 _COLOURS = {ik.SUCCESS: "tab:green", ik.FAILURE: "tab:red", ik.INVALID: "0.6"}
 _LABELS = {ik.SUCCESS: "acceptable", ik.FAILURE: "IK fails", ik.INVALID: "base in the table"}

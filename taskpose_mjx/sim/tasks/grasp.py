@@ -21,9 +21,10 @@ import numpy as np
 from jax.typing import ArrayLike
 from mujoco import mjx
 
-from taskpose_mjx import objects, se3
 from taskpose_mjx.config import check_task_sections, from_dict
-from taskpose_mjx.scene import (
+from taskpose_mjx.core import se3
+from taskpose_mjx.sim import objects
+from taskpose_mjx.sim.scenes.grasp import (
     GripperConfig,
     SceneIndex,
     SimConfig,
@@ -439,6 +440,6 @@ def measure(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> Measures:
 
 def make_simulator(cfg: GraspConfig):
     """The batch simulator of `cfg.sim.backend` (`mjx` or `native`); see `simulate.py`."""
-    from taskpose_mjx import simulate  # simulate imports this module for the rollout
+    from taskpose_mjx.sim import boundary as simulate  # it imports this module for the rollout
 
     return simulate.make_simulator(cfg)

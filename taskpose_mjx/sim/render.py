@@ -14,10 +14,10 @@ import mujoco
 import numpy as np
 from jax.typing import ArrayLike
 
-from taskpose_mjx import objects
-from taskpose_mjx.scene import build_model
-from taskpose_mjx.tasks import grasp, grasp_native
-from taskpose_mjx.tasks.grasp import GraspConfig
+from taskpose_mjx.sim import objects
+from taskpose_mjx.sim.scenes.grasp import build_model
+from taskpose_mjx.sim.tasks import grasp, grasp_native
+from taskpose_mjx.sim.tasks.grasp import GraspConfig
 
 CAMERA = "front"
 

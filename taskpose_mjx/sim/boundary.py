@@ -18,10 +18,10 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from taskpose_mjx import objects
-from taskpose_mjx.scene import build_model, resolve_impl
-from taskpose_mjx.tasks import grasp, grasp_native
-from taskpose_mjx.tasks.grasp import GraspConfig
+from taskpose_mjx.sim import objects
+from taskpose_mjx.sim.scenes.grasp import build_model, resolve_impl
+from taskpose_mjx.sim.tasks import grasp, grasp_native
+from taskpose_mjx.sim.tasks.grasp import GraspConfig
 
 Thunk = Callable[[], np.ndarray]
 

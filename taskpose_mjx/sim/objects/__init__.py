@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import importlib.resources
 import json
 import os
 import tempfile
@@ -27,7 +28,7 @@ import yaml
 from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
-_CONF_DIR = Path(__file__).parent / "conf" / "object"
+_CONF_DIR = importlib.resources.files("taskpose_mjx.conf") / "object"
 PROCEDURAL_OBJECTS = ("cracker_box", "mustard_bottle", "bleach_cleanser", "bowl", "mug")
 # The YCB set's folder name of each object, as its google_16k meshes are distributed
 # (`<folder>/google_16k/textured.obj`); real meshes are loaded from a path, never fetched.

@@ -23,8 +23,8 @@ from typing import Any, Protocol
 import numpy as np
 from tqdm import tqdm
 
-from taskpose_mjx import acceptance_map
-from taskpose_mjx.grid import ErrorGrid
+from taskpose_mjx.core import acceptance_map
+from taskpose_mjx.core.grid import ErrorGrid
 
 # Settings (of `sim`) that change how fast a sweep runs, never which outcome a cell gets; a store
 # may be resumed with different values of these.

@@ -11,8 +11,8 @@ import jax
 import mujoco
 import numpy as np
 
-from taskpose_mjx.tasks import grasp
-from taskpose_mjx.tasks.grasp import RolloutParams
+from taskpose_mjx.sim.tasks import grasp
+from taskpose_mjx.sim.tasks.grasp import RolloutParams
 
 StepCallback = Callable[[int, mujoco.MjData], None]
 

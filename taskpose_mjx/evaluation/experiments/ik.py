@@ -15,7 +15,7 @@ success (2) counts as a success, failure (1) and invalid (4) as failures.
 
 `run(config)` sweeps (or resumes) each object's IK acceptance map on `config.grid`, runs the trials
 and writes `results/table_ik.csv` (the grasp table's columns), `table_ik.md` (next to the paper's
-numbers) and `trials_ik.csv`. Run it as `python -m taskpose_mjx.experiment_ik`.
+numbers) and `trials_ik.csv`. Run it as `python -m taskpose_mjx.evaluation.experiments.ik`.
 """
 
 import csv
@@ -27,12 +27,19 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx import objects, policies, trials
-from taskpose_mjx.acceptance_map import open_acceptance
-from taskpose_mjx.experiment import CSV_COLUMNS, METHODS, PolicyConfig, Row, TrialRecord
-from taskpose_mjx.grid import ErrorGrid
-from taskpose_mjx.sweep import run_sweep
-from taskpose_mjx.tasks import ik
+from taskpose_mjx.core.acceptance_map import open_acceptance
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.evaluation import policies, trials
+from taskpose_mjx.evaluation.experiments.grasp import (
+    CSV_COLUMNS,
+    METHODS,
+    PolicyConfig,
+    Row,
+    TrialRecord,
+)
+from taskpose_mjx.sim import objects
+from taskpose_mjx.sim.sweep import run_sweep
+from taskpose_mjx.sim.tasks import ik
 
 # The seed paper's IK experiment (50 trials per method): successes, failures.
 PAPER = {"Ours": (48, 0), "GU": (44, 3), "VC": (45, 4), "BE": (45, 4)}

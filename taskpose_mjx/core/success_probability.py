@@ -11,8 +11,8 @@ import jax.numpy as jp
 import numpy as np
 from jax.typing import ArrayLike
 
-from taskpose_mjx.error_space import normalized_weights, sample_errors
-from taskpose_mjx.grid import ErrorGrid
+from taskpose_mjx.core.error_space import normalized_weights, sample_errors
+from taskpose_mjx.core.grid import ErrorGrid
 
 ROTATION_TOLERANCE = 1e-4
 

@@ -39,7 +39,7 @@ import zarr
 from zarr.core.buffer import Buffer
 from zarr.storage import LocalStore
 
-from taskpose_mjx.grid import AXIS_NAMES, ErrorGrid
+from taskpose_mjx.core.grid import AXIS_NAMES, ErrorGrid
 
 SCHEMA_VERSION = 1
 EULER_CONVENTION = "scipy extrinsic xyz"

@@ -21,10 +21,10 @@ import jax
 import numpy as np
 from jax.typing import ArrayLike
 
-from taskpose_mjx import normality
-from taskpose_mjx.error_space import sample_errors
-from taskpose_mjx.grid import ErrorGrid
-from taskpose_mjx.success_probability import success_probability
+from taskpose_mjx.core.error_space import sample_errors
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.core.success_probability import success_probability
+from taskpose_mjx.evaluation import normality
 
 
 @dataclasses.dataclass(frozen=True)

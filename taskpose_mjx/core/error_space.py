@@ -10,8 +10,8 @@ import jax
 import jax.numpy as jp
 from jax.typing import ArrayLike
 
-from taskpose_mjx import se3
-from taskpose_mjx.grid import ErrorGrid
+from taskpose_mjx.core import se3
+from taskpose_mjx.core.grid import ErrorGrid
 
 
 def sample_errors(estimate: ArrayLike, samples: ArrayLike) -> jax.Array:

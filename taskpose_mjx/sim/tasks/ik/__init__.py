@@ -34,9 +34,10 @@ import mujoco
 import numpy as np
 from jax.typing import ArrayLike
 
-from taskpose_mjx import objects, se3
-from taskpose_mjx import scene as grasp_scene
 from taskpose_mjx.config import check_task_sections, from_dict
+from taskpose_mjx.core import se3
+from taskpose_mjx.sim import objects
+from taskpose_mjx.sim.scenes import grasp as grasp_scene
 
 FAILURE, SUCCESS, INVALID = 1, 2, 4
 ASSET = "ur5e_base.xml"

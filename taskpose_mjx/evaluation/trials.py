@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx.error_space import sample_errors
+from taskpose_mjx.core.error_space import sample_errors
 
 
 @dataclasses.dataclass(frozen=True)

@@ -18,8 +18,8 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
-from taskpose_mjx.acceptance_map import CODE_NAMES, SUCCESS, UNSTABLE, AcceptanceMap
-from taskpose_mjx.grid import AXIS_NAMES, ErrorGrid
+from taskpose_mjx.core.acceptance_map import CODE_NAMES, SUCCESS, UNSTABLE, AcceptanceMap
+from taskpose_mjx.core.grid import AXIS_NAMES, ErrorGrid
 
 OUTCOME_COLOURS = {
     0: "#e6e6e6",  # not computed

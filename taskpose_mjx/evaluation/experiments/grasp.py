@@ -25,13 +25,15 @@ from typing import Any
 
 import numpy as np
 
-from taskpose_mjx import objects, policies, simulate, trials
-from taskpose_mjx.acceptance_map import open_acceptance
 from taskpose_mjx.config import from_dict
-from taskpose_mjx.grid import ErrorGrid
-from taskpose_mjx.scene import SimConfig
-from taskpose_mjx.sweep import run_sweep
-from taskpose_mjx.tasks import grasp
+from taskpose_mjx.core.acceptance_map import open_acceptance
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.evaluation import policies, trials
+from taskpose_mjx.sim import boundary as simulate
+from taskpose_mjx.sim import objects
+from taskpose_mjx.sim.scenes.grasp import SimConfig
+from taskpose_mjx.sim.sweep import run_sweep
+from taskpose_mjx.sim.tasks import grasp
 
 METHODS = ("Ours", "GU", "VC", "BE")
 SUCCESS, UNSTABLE = 2, 3

@@ -1,0 +1,1 @@
+"""The seed paper's evaluation: synthetic trials, decision policies, the normality test, experiments."""

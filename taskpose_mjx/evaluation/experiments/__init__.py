@@ -1,0 +1,1 @@
+"""The decision experiments, one module per task."""
