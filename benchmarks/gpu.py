@@ -31,8 +31,6 @@ from taskpose_mjx.sim.boundary import MjxSimulator, NativeSimulator
 from taskpose_mjx.sim.sweep import run_sweep
 from taskpose_mjx.sim.tasks import grasp
 
-CODES = ("failure", "success", "unstable", "invalid")
-
 
 def default_grid() -> ErrorGrid:
     conf = importlib.resources.files("taskpose_mjx.conf") / "grid" / "grasp.yaml"

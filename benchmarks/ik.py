@@ -18,6 +18,7 @@ import jax
 import numpy as np
 
 from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.outcomes import SIMULATED
 from taskpose_mjx.sim.tasks import ik
 
 IK_GRID = ErrorGrid((0.3, 0.3, 0.3), 0.1, (np.pi, np.pi, np.pi), np.pi / 8)
@@ -46,7 +47,7 @@ def measure(cfg: ik.IkConfig, repeats: int, rng: np.random.Generator) -> dict:
         "cells": len(codes),
         "cells_per_s": len(codes) / (t3 - t2),
         "steps_per_cell": sim.steps_per_cell,
-        "codes": {c: int(np.sum(codes == c)) for c in (ik.FAILURE, ik.SUCCESS, ik.INVALID)},
+        "codes": {c.key: int(np.sum(codes == c)) for c in SIMULATED},
     }
 
 

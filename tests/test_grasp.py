@@ -17,11 +17,12 @@ import pytest
 import yaml
 from scipy.spatial.transform import Rotation
 
+from taskpose_mjx.outcomes import Outcome
 from taskpose_mjx.sim import boundary as simulate
 from taskpose_mjx.sim import objects
 from taskpose_mjx.sim.scenes import grasp as scene
 from taskpose_mjx.sim.tasks import grasp, grasp_native
-from taskpose_mjx.sim.tasks.grasp import FAILURE, INVALID, SUCCESS, UNSTABLE, Measures
+from taskpose_mjx.sim.tasks.grasp import Measures
 
 OBJECTS = objects.PROCEDURAL_OBJECTS
 YCB = Path(__file__).resolve().parents[2] / "shared" / "ycb"
@@ -132,14 +133,14 @@ def _measures(**kw) -> Measures:
 @pytest.mark.parametrize(
     "kw,code",
     [
-        ({}, SUCCESS),
-        ({"rise": 0.01}, FAILURE),
-        ({"touch": np.array([40.0, 0.0])}, UNSTABLE),
-        ({"slip_t": 0.02}, UNSTABLE),
-        ({"slip_cos": np.cos(0.3)}, UNSTABLE),
-        ({"in_table": True}, INVALID),
-        ({"finite": False}, INVALID),
-        ({"speed": 1e3, "rise": 0.01}, INVALID),
+        ({}, Outcome.SUCCESS),
+        ({"rise": 0.01}, Outcome.FAILURE),
+        ({"touch": np.array([40.0, 0.0])}, Outcome.UNSTABLE),
+        ({"slip_t": 0.02}, Outcome.UNSTABLE),
+        ({"slip_cos": np.cos(0.3)}, Outcome.UNSTABLE),
+        ({"in_table": True}, Outcome.INVALID),
+        ({"finite": False}, Outcome.INVALID),
+        ({"speed": 1e3, "rise": 0.01}, Outcome.INVALID),
     ],
 )
 def test_classify_numpy_and_jax_agree(kw, code):
@@ -152,7 +153,7 @@ def test_classify_numpy_and_jax_agree(kw, code):
 
 @pytest.mark.parametrize("name", OBJECTS)
 def test_zero_error_succeeds_on_procedural_objects(name):
-    assert native_codes(grasp.default_config(name), np.zeros((1, 6)))[0] == SUCCESS
+    assert native_codes(grasp.default_config(name), np.zeros((1, 6)))[0] == Outcome.SUCCESS
 
 
 @pytest.mark.parametrize("name", OBJECTS)
@@ -164,7 +165,7 @@ def test_zero_error_succeeds_on_real_meshes(name, tmp_path, monkeypatch):
     monkeypatch.setenv("TASKPOSE_CACHE", str(tmp_path / "coacd"))
     cfg = grasp.default_config(name)
     cfg = dataclasses.replace(cfg, object=dataclasses.replace(cfg.object, mesh=str(mesh)))
-    assert native_codes(cfg, np.zeros((1, 6)))[0] == SUCCESS
+    assert native_codes(cfg, np.zeros((1, 6)))[0] == Outcome.SUCCESS
 
 
 def test_cracker_box_boundary_along_closing_axis():
@@ -185,7 +186,9 @@ def test_cracker_box_boundary_along_closing_axis():
     errors[2, long_axis], errors[3, long_axis] = step, -step
     sim = dataclasses.replace(cfg.sim, backend="native", workers=2)
     codes = simulate.simulate(dataclasses.replace(cfg, sim=sim), errors)
-    np.testing.assert_array_equal(codes, [FAILURE, FAILURE, SUCCESS, SUCCESS])
+    np.testing.assert_array_equal(
+        codes, [Outcome.FAILURE, Outcome.FAILURE, Outcome.SUCCESS, Outcome.SUCCESS]
+    )
 
 
 def test_bowl_outcome_is_symmetric_in_rz():
@@ -208,8 +211,11 @@ def test_pregrasp_in_table_is_invalid_never_success():
     errors = np.zeros((3, 6))
     errors[:, 2] = [reach + 0.01, reach + 0.05, reach - 0.01]
     codes = native_codes(cfg, errors)
-    assert list(codes[:2]) == [INVALID, INVALID]
-    assert codes[2] not in (INVALID, SUCCESS)  # it starts clear, then drives into the table
+    assert list(codes[:2]) == [Outcome.INVALID, Outcome.INVALID]
+    assert codes[2] not in (
+        Outcome.INVALID,
+        Outcome.SUCCESS,
+    )  # it starts clear, then drives into the table
 
 
 def test_metadata_is_json_safe_and_complete():

@@ -12,6 +12,7 @@ import yaml
 from mujoco import mjx
 
 from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.outcomes import Outcome
 from taskpose_mjx.sim import boundary as simulate
 from taskpose_mjx.sim import objects
 from taskpose_mjx.sim.scenes import grasp as scene
@@ -73,7 +74,7 @@ def test_jax_matches_native_codes_and_measures():
     )
     codes = np.asarray(jax.vmap(grasp.classify, in_axes=(0, None))(got, cfg.task))
     np.testing.assert_array_equal(codes, want)
-    lifted = want == grasp.SUCCESS
+    lifted = want == Outcome.SUCCESS
     rise_native = np.array([x.rise for x in ms])
     np.testing.assert_allclose(np.asarray(got.rise)[lifted], rise_native[lifted], atol=3e-3)
     touch_native = np.array([x.touch for x in ms])

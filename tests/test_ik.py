@@ -12,6 +12,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from taskpose_mjx import open_acceptance
+from taskpose_mjx.outcomes import Outcome
 from taskpose_mjx.sim.tasks import ik
 from taskpose_mjx.sim.tasks.ik import closed_form as kinematics
 
@@ -106,19 +107,19 @@ def codes():
 
 
 def test_zero_error_is_acceptable(codes):
-    assert codes[0] == ik.SUCCESS
+    assert codes[0] == Outcome.SUCCESS
 
 
 def test_large_translation_error_is_not(codes):
-    assert codes[1] == ik.FAILURE and codes[3] == ik.FAILURE
+    assert codes[1] == Outcome.FAILURE and codes[3] == Outcome.FAILURE
 
 
 def test_base_inside_the_table_is_invalid(codes):
-    assert codes[2] == ik.INVALID
+    assert codes[2] == Outcome.INVALID
 
 
 def test_small_rotation_about_the_object_stays_acceptable(codes):
-    assert codes[4] == ik.SUCCESS
+    assert codes[4] == Outcome.SUCCESS
 
 
 def test_base_pose_is_the_floor_projection(params):
@@ -202,9 +203,9 @@ def test_taskpose_sweep_task_ik_end_to_end(tmp_path):
     amap = open_acceptance(tmp_path / "ik.zarr")
     assert amap.grid.shape == (3, 3, 1, 1, 1, 16) and amap.complete == 1.0
     outcome = np.asarray(amap.outcome[...])
-    assert set(np.unique(outcome)) <= {ik.FAILURE, ik.SUCCESS, ik.INVALID}
+    assert set(np.unique(outcome)) <= {Outcome.FAILURE, Outcome.SUCCESS, Outcome.INVALID}
     zero = amap.grid.nearest(np.zeros(6))[0]
-    assert outcome.reshape(-1)[int(zero)] == ik.SUCCESS
+    assert outcome.reshape(-1)[int(zero)] == Outcome.SUCCESS
     # The same cells through the simulator in-process give the same codes.
     errors = amap.grid.errors(np.arange(amap.grid.size))
     np.testing.assert_array_equal(ik.simulate(ik.default_config("mug"), errors), outcome.ravel())

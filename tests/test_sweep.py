@@ -14,6 +14,7 @@ import pytest
 
 from taskpose_mjx.core import acceptance_map
 from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.outcomes import Outcome
 from taskpose_mjx.sim.sweep import (
     RandomizeConfig,
     majority_code,
@@ -35,10 +36,10 @@ def fake_outcome(errors: np.ndarray, threshold: float = 0.01) -> np.ndarray:
     tx, ty, tz, _, ry, rz = np.moveaxis(np.asarray(errors), -1, 0)
     near = (np.abs(tx) <= threshold + 1e-9) & (np.abs(ty) <= 0.02 + 1e-9)
     turn = np.abs(np.angle(np.exp(1j * rz)))  # wrapped |rz|
-    codes = np.full(tx.shape, acceptance_map.FAILURE, np.uint8)
-    codes[near & (turn <= 0.5)] = acceptance_map.SUCCESS
-    codes[near & (turn > 0.5) & (turn <= 1.0)] = acceptance_map.UNSTABLE
-    codes[(tz < -0.005) & (ry > 0.1)] = acceptance_map.INVALID
+    codes = np.full(tx.shape, Outcome.FAILURE, np.uint8)
+    codes[near & (turn <= 0.5)] = Outcome.SUCCESS
+    codes[near & (turn > 0.5) & (turn <= 1.0)] = Outcome.UNSTABLE
+    codes[(tz < -0.005) & (ry > 0.1)] = Outcome.INVALID
     return codes
 
 

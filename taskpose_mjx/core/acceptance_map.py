@@ -15,7 +15,8 @@ Layout (one group per task, object, gripper and grid):
   `T_ot`, sim), versions, the outcome-relevant config and its sha256 `config_hash`, `schema_version`,
   and after a sweep its `summary`.
 
-Outcome codes: 0 not computed, 1 failure, 2 success, 3 unstable success, 4 invalid.
+Outcome codes: `taskpose_mjx.outcomes.Outcome` (0 not computed, 1 failure, 2 success, 3 unstable
+success, 4 invalid).
 """
 
 import contextlib
@@ -40,22 +41,11 @@ from zarr.core.buffer import Buffer
 from zarr.storage import LocalStore
 
 from taskpose_mjx.core.grid import AXIS_NAMES, ErrorGrid
+from taskpose_mjx.outcomes import SIMULATED, Outcome
 
 SCHEMA_VERSION = 1
 EULER_CONVENTION = "scipy extrinsic xyz"
 
-NOT_COMPUTED = 0
-FAILURE = 1
-SUCCESS = 2
-UNSTABLE = 3
-INVALID = 4
-CODE_NAMES = {
-    NOT_COMPUTED: "not_computed",
-    FAILURE: "failure",
-    SUCCESS: "success",
-    UNSTABLE: "unstable",
-    INVALID: "invalid",
-}
 
 # Chunks grow along tz, then ty, until they hold at least this many cells, so that small rotation
 # blocks do not turn into one file write per handful of cells.
@@ -271,9 +261,9 @@ class AcceptanceMap:
           Bool array of `grid.shape`; cells not computed are not accepted.
         """
         codes = self.outcome[...]
-        accepted = codes == SUCCESS
+        accepted = codes == Outcome.SUCCESS
         if count_unstable:
-            accepted |= codes == UNSTABLE
+            accepted |= codes == Outcome.UNSTABLE
         return jp.asarray(accepted)
 
     def write_chunk(
@@ -302,7 +292,7 @@ class AcceptanceMap:
             raise ValueError(
                 f"chunk {chunk_index} needs codes of shape {expected}, got {codes.shape}"
             )
-        if codes.size and (codes.min() < FAILURE or codes.max() > INVALID):
+        if codes.size and not np.all(np.isin(codes, SIMULATED)):
             raise ValueError(f"chunk {chunk_index} has codes outside 1..4: {np.unique(codes)}")
         if (success_rate is None) == self.has_success_rate:
             raise ValueError(
@@ -338,8 +328,8 @@ class AcceptanceMap:
 
     def code_counts(self) -> dict[str, int]:
         """How many cells hold each outcome code, by name."""
-        counts = np.bincount(self.outcome[...].reshape(-1), minlength=len(CODE_NAMES))
-        return {name: int(counts[code]) for code, name in CODE_NAMES.items()}
+        counts = np.bincount(self.outcome[...].reshape(-1), minlength=len(Outcome))
+        return {code.key: int(counts[code]) for code in Outcome}
 
 
 def _slice_cells(slices: tuple[slice, ...]) -> int:
@@ -380,7 +370,7 @@ def _build(path: Path, grid: ErrorGrid, attrs: Mapping, success_rate: bool) -> N
         dtype="uint8",
         fill_value=0,
         dimension_names=AXIS_NAMES,
-        attributes={"codes": {str(k): v for k, v in CODE_NAMES.items()}},
+        attributes={"codes": {str(int(code)): code.key for code in Outcome}},
     )
     if success_rate:
         group.create_array(

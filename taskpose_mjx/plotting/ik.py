@@ -10,11 +10,15 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon, Rectangle  # noqa: E402
 from scipy.spatial import ConvexHull  # noqa: E402
 
+from taskpose_mjx.outcomes import Outcome  # noqa: E402
 from taskpose_mjx.sim import objects  # noqa: E402
 from taskpose_mjx.sim.tasks import ik  # noqa: E402
 
-_COLOURS = {ik.SUCCESS: "tab:green", ik.FAILURE: "tab:red", ik.INVALID: "0.6"}
-_LABELS = {ik.SUCCESS: "acceptable", ik.FAILURE: "IK fails", ik.INVALID: "base in the table"}
+_LABELS = {
+    Outcome.SUCCESS: "acceptable",
+    Outcome.FAILURE: "IK fails",
+    Outcome.INVALID: "base in the table",
+}
 
 
 def planar_errors(t_limit: float = 0.6, t_step: float = 0.05, n_yaw: int = 16) -> np.ndarray:
@@ -71,15 +75,15 @@ def plot_base_poses(
         _footprint(
             ax, selected, params, ls="--", color="k", lw=1.5, zorder=5, label="selected base"
         )
-        for code, colour in _COLOURS.items():
+        for code in _LABELS:
             sel = keep & (codes == code)
             if sel.any():
                 b = bases[sel]
                 ax.quiver(
-                    b[:, 0], b[:, 1], np.cos(b[:, 2]), np.sin(b[:, 2]), color=colour,
+                    b[:, 0], b[:, 1], np.cos(b[:, 2]), np.sin(b[:, 2]), color=code.colour,
                     angles="xy", scale_units="xy", scale=14 if title == "rz = 0" else 22,
                     width=0.004 if title == "rz = 0" else 0.0025,
-                    alpha=0.35 if code == ik.INVALID else 1.0,
+                    alpha=0.35 if code == Outcome.INVALID else 1.0,
                     label=f"{_LABELS[code]} ({sel.sum()})",
                 )  # fmt: skip
         ax.set_xlim(-2.0, 0.9)
@@ -95,4 +99,4 @@ def plot_base_poses(
     )
     fig.savefig(path, dpi=110)
     plt.close(fig)
-    return {c: int(np.sum(codes == c)) for c in _COLOURS}
+    return {c: int(np.sum(codes == c)) for c in _LABELS}

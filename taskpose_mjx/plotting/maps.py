@@ -18,26 +18,21 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
-from taskpose_mjx.core.acceptance_map import CODE_NAMES, SUCCESS, UNSTABLE, AcceptanceMap
+from taskpose_mjx.core.acceptance_map import AcceptanceMap
 from taskpose_mjx.core.grid import AXIS_NAMES, ErrorGrid
+from taskpose_mjx.outcomes import SUCCEEDED, Outcome
 
-OUTCOME_COLOURS = {
-    0: "#e6e6e6",  # not computed
-    1: "#d62728",  # failure
-    2: "#2ca02c",  # success
-    3: "#f2c12e",  # unstable success
-    4: "#555555",  # invalid
-}
-OUTCOME_CMAP = ListedColormap([OUTCOME_COLOURS[c] for c in range(5)])
-OUTCOME_NORM = BoundaryNorm(np.arange(-0.5, 5.5), OUTCOME_CMAP.N)
-_ACCEPTED, _REJECTED = OUTCOME_COLOURS[SUCCESS], OUTCOME_COLOURS[1]
+OUTCOME_COLOURS = {int(code): code.colour for code in Outcome}
+OUTCOME_CMAP = ListedColormap([code.colour for code in Outcome])
+OUTCOME_NORM = BoundaryNorm(np.arange(-0.5, len(Outcome) + 0.5), OUTCOME_CMAP.N)
+_ACCEPTED, _REJECTED = Outcome.SUCCESS.colour, Outcome.FAILURE.colour
 _POLICY_COLOURS = ("#1f77b4", "#9467bd", "#8c564b", "#17becf", "#e377c2", "#7f7f7f")
 
 
 def outcome_legend(codes: Sequence[int] = (1, 2, 3, 4, 0)) -> list[Patch]:
     """Legend handles naming each outcome code and its colour."""
     return [
-        Patch(color=OUTCOME_COLOURS[c], label=f"{c} {CODE_NAMES[c].replace('_', ' ')}")
+        Patch(color=Outcome(c).colour, label=f"{c} {Outcome(c).key.replace('_', ' ')}")
         for c in codes
     ]
 
@@ -212,7 +207,7 @@ def plot_acceptance_slices(
     k_rz = _nearest_index(grid, 5, rz)
     i0, j0 = _nearest_index(grid, 3, 0.0), _nearest_index(grid, 4, 0.0)
     rx, ry, rzs = (np.degrees(grid.axes[a]) for a in (3, 4, 5))
-    accepted = np.isin(codes, (SUCCESS, UNSTABLE))
+    accepted = np.isin(codes, SUCCEEDED)
     ring_cmap = ListedColormap(["#d62728", "#e8842c", "#f2c12e", "#9bc53d", "#2ca02c"])
     for r, (a, b, c) in enumerate(rows):
         t_label = ", ".join(
@@ -467,7 +462,7 @@ def plot_decisions(
             )  # fmt: skip
         label = f"view {v}" if v else "abandoned"
         if code:
-            label += f", {CODE_NAMES[code]}"
+            label += f", {Outcome(code).key}"
         bottom.annotate(label, (n_views + 0.6, row), va="center", fontsize=8, annotation_clip=False)
     bottom.set_yticks(range(len(names)), names)
     bottom.set_ylim(-0.6, len(names) - 0.4)

@@ -14,6 +14,7 @@ import mujoco
 import numpy as np
 from jax.typing import ArrayLike
 
+from taskpose_mjx.outcomes import Outcome
 from taskpose_mjx.sim import objects
 from taskpose_mjx.sim.scenes.grasp import build_model
 from taskpose_mjx.sim.tasks import grasp, grasp_native
@@ -74,6 +75,7 @@ def render_rollout(
             frames.append(path)
 
         code = grasp_native.rollout(m, mujoco.MjData(m), pos, quat, rot, params, on_step)
-    names = {1: "failure", 2: "success", 3: "unstable", 4: "invalid"}
-    (out / "outcome.txt").write_text(f"error {error.tolist()}\noutcome {code} ({names[code]})\n")
+    (out / "outcome.txt").write_text(
+        f"error {error.tolist()}\noutcome {code} ({Outcome(code).key})\n"
+    )
     return frames

@@ -25,6 +25,7 @@ from tqdm import tqdm
 
 from taskpose_mjx.core import acceptance_map
 from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.outcomes import SUCCEEDED, Outcome
 
 # Settings (of `sim`) that change how fast a sweep runs, never which outcome a cell gets; a store
 # may be resumed with different values of these.
@@ -153,7 +154,7 @@ def physics_draws(task_config: Any, randomize: RandomizeConfig) -> tuple[list[An
 
 def majority_code(codes: np.ndarray) -> np.ndarray:
     """The most frequent code along axis 0 of `(K, n)` codes; a tie goes to the lower code."""
-    counts = np.stack([(codes == c).sum(0) for c in range(acceptance_map.INVALID + 1)])
+    counts = np.stack([(codes == c).sum(0) for c in Outcome])
     return counts.argmax(0).astype(np.uint8)  # argmax returns the first, i.e. lowest, maximum
 
 
@@ -307,7 +308,7 @@ def run_sweep(
             )
         codes = codes[:, : len(batch.flat)]
         outcome = codes[0] if draws == 1 else majority_code(codes)
-        rate = np.isin(codes, (acceptance_map.SUCCESS, acceptance_map.UNSTABLE)).mean(0)
+        rate = np.isin(codes, SUCCEEDED).mean(0)
         used = 0
         for chunk, offset, count in batch.segments:
             slices = amap.chunk_slices(chunk)

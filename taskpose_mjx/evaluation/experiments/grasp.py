@@ -29,6 +29,7 @@ from taskpose_mjx.config import from_dict
 from taskpose_mjx.core.acceptance_map import open_acceptance
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.evaluation import policies, trials
+from taskpose_mjx.outcomes import SUCCEEDED, Outcome
 from taskpose_mjx.sim import boundary as simulate
 from taskpose_mjx.sim import objects
 from taskpose_mjx.sim.scenes.grasp import SimConfig
@@ -36,7 +37,6 @@ from taskpose_mjx.sim.sweep import run_sweep
 from taskpose_mjx.sim.tasks import grasp
 
 METHODS = ("Ours", "GU", "VC", "BE")
-SUCCESS, UNSTABLE = 2, 3
 # The seed paper's Table I (100 trials per method): successes (unstable), failures.
 PAPER = {"Ours": (91, 19, 6), "GU": (75, 21, 16), "VC": (72, 24, 28), "BE": (58, 14, 42)}
 _R10 = math.radians(10.0)
@@ -345,9 +345,9 @@ def _rows(records: list[TrialRecord], config: ExperimentConfig) -> list[Row]:
                     object=scope,
                     trials=len(rs),
                     attempts=len(done),
-                    successes=sum(r.code in (SUCCESS, UNSTABLE) for r in done),
-                    unstable=sum(r.code == UNSTABLE for r in done),
-                    failures=sum(r.code not in (SUCCESS, UNSTABLE) for r in done),
+                    successes=sum(r.code in SUCCEEDED for r in done),
+                    unstable=sum(r.code == Outcome.UNSTABLE for r in done),
+                    failures=sum(r.code not in SUCCEEDED for r in done),
                     avg_views=float(np.mean([r.view for r in done])) if done else float("nan"),
                 )
             )
@@ -412,14 +412,14 @@ def occlusion_table(results: Results) -> str:
         cells = [method]
         for level in levels:
             rs = [r for r in results.records if r.method == method and r.occlusion == level]
-            ok = sum(r.code in (SUCCESS, UNSTABLE) for r in rs if r.view)
-            failed = sum(r.code not in (SUCCESS, UNSTABLE) for r in rs if r.view)
+            ok = sum(r.code in SUCCEEDED for r in rs if r.view)
+            failed = sum(r.code not in SUCCEEDED for r in rs if r.view)
             cells.append(f"{ok} / {failed} / {len(rs) - ok - failed}")
         lines.append("| " + " | ".join(cells) + " |")
     ours = [r for r in results.records if r.method == "Ours" and r.view]
     if ours:
         predicted = np.mean([r.scores[-1] for r in ours])
-        observed = np.mean([r.code in (SUCCESS, UNSTABLE) for r in ours])
+        observed = np.mean([r.code in SUCCEEDED for r in ours])
         lines.append(
             f"\nOurs executed {len(ours)} times with a mean predicted success probability of "
             f"{predicted:.3f}; {observed:.3f} of those executions succeeded.\n"

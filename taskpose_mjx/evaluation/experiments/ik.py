@@ -37,6 +37,7 @@ from taskpose_mjx.evaluation.experiments.grasp import (
     Row,
     TrialRecord,
 )
+from taskpose_mjx.outcomes import Outcome
 from taskpose_mjx.sim import objects
 from taskpose_mjx.sim.sweep import run_sweep
 from taskpose_mjx.sim.tasks import ik
@@ -249,7 +250,7 @@ def _rows(records: list[TrialRecord], names: tuple[str, ...]) -> list[Row]:
         for method in METHODS:
             rs = [r for r in records if r.method == method and scope in ("all", r.object)]
             done = [r for r in rs if r.view]
-            ok = sum(r.code == ik.SUCCESS for r in done)
+            ok = sum(r.code == Outcome.SUCCESS for r in done)
             views = float(np.mean([r.view for r in done])) if done else float("nan")
             rows.append(Row(method, scope, len(rs), len(done), ok, 0, len(done) - ok, views))
     return rows

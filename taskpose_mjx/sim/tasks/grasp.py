@@ -23,6 +23,7 @@ from mujoco import mjx
 
 from taskpose_mjx.config import check_task_sections, from_dict
 from taskpose_mjx.core import se3
+from taskpose_mjx.outcomes import Outcome
 from taskpose_mjx.sim import objects
 from taskpose_mjx.sim.scenes.grasp import (
     GripperConfig,
@@ -33,7 +34,6 @@ from taskpose_mjx.sim.scenes.grasp import (
     settle,
 )
 
-FAILURE, SUCCESS, UNSTABLE, INVALID = 1, 2, 3, 4
 _TRAVEL = 0.0425  # finger joint range (m): the pads meet at the end
 
 
@@ -349,8 +349,10 @@ def classify(ms: Measures, task: TaskConfig, xp: ModuleType = jp):
     lifted = ms.rise >= task.lifted_min
     held = xp.all(ms.touch > task.touch_min)
     steady = (ms.slip_t <= task.slip_translation) & (ms.slip_cos >= np.cos(task.slip_rotation))
-    code = xp.where(lifted, xp.where(held & steady, SUCCESS, UNSTABLE), FAILURE)
-    return xp.where(invalid, INVALID, code).astype(xp.uint8)
+    code = xp.where(
+        lifted, xp.where(held & steady, Outcome.SUCCESS, Outcome.UNSTABLE), Outcome.FAILURE
+    )
+    return xp.where(invalid, Outcome.INVALID, code).astype(xp.uint8)
 
 
 def slip(rel_closed, rel_end, xp: ModuleType = jp):

@@ -36,10 +36,10 @@ from jax.typing import ArrayLike
 
 from taskpose_mjx.config import check_task_sections, from_dict
 from taskpose_mjx.core import se3
+from taskpose_mjx.outcomes import Outcome
 from taskpose_mjx.sim import objects
 from taskpose_mjx.sim.scenes import grasp as grasp_scene
 
-FAILURE, SUCCESS, INVALID = 1, 2, 4
 ASSET = "ur5e_base.xml"
 BASE_JOINTS = ("base_x", "base_y", "base_yaw")
 ARM_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
@@ -550,8 +550,8 @@ def rollout(error: jax.Array, params: IkParams) -> jax.Array:
     """
     base = base_pose(error, params.T_wo, params.T_ob)
     ok = reached(*solve(base, params.target_pos, params.target_rot, params), params)
-    code = jp.where(jp.any(ok), SUCCESS, FAILURE)
-    return jp.where(footprint_collides(base, params), INVALID, code).astype(jp.uint8)
+    code = jp.where(jp.any(ok), Outcome.SUCCESS, Outcome.FAILURE)
+    return jp.where(footprint_collides(base, params), Outcome.INVALID, code).astype(jp.uint8)
 
 
 def metadata(cfg: IkConfig, m: mujoco.MjModel, params: IkParams) -> dict:
