@@ -16,7 +16,7 @@ from scipy.spatial.transform import Rotation
 from test_sweep import FakeConfig, FakeSimulator, fake_outcome, reference, sweep, tiny_grid
 
 from taskpose_mjx.cli import example_distribution_path, load_distribution
-from taskpose_mjx.core import acceptance_map
+from taskpose_mjx.core import acceptance_map, store_config
 from taskpose_mjx.core.success_probability import success_probability
 from taskpose_mjx.sim.sweep import outcome_config
 
@@ -73,10 +73,10 @@ def test_layout_follows_the_design(store):
     as_floats = json.loads(json.dumps(attrs["config"]), parse_int=float)
     canonical = json.dumps(as_floats, sort_keys=True, separators=(",", ":"))
     assert attrs["config_hash"] == hashlib.sha256(canonical.encode()).hexdigest()
-    assert acceptance_map.config_hash({"a": [40, 1.5]}) == acceptance_map.config_hash(
+    assert store_config.config_hash({"a": [40, 1.5]}) == store_config.config_hash(
         {"a": [40.0, 1.5]}
     )
-    assert acceptance_map.config_hash({"a": True}) != acceptance_map.config_hash({"a": 1})
+    assert store_config.config_hash({"a": True}) != store_config.config_hash({"a": 1})
     assert "batch_size" not in attrs["config"]["task"]["sim"]  # an execution setting, not hashed
     assert attrs["config"] == outcome_config(grid, FakeConfig())
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from taskpose_mjx.cli import ConfigError, grid_from_dict, sweep_job
-from taskpose_mjx.core import acceptance_map
+from taskpose_mjx.core import acceptance_map, store_config
 from taskpose_mjx.sim.tasks import grasp
 
 GRID = {
@@ -147,7 +147,7 @@ def test_native_sweep_from_the_command_line_resumes_and_matches_simulate(tmp_pat
         {k: attrs["config"]["task"][k] | ({"batch_size": 8} if k == "sim" else {}) for k in
          ("task", "object", "gripper", "sim")}
     )  # fmt: skip
-    assert attrs["config_hash"] == acceptance_map.config_hash(outcome_config(amap.grid, cfg))
+    assert attrs["config_hash"] == store_config.config_hash(outcome_config(amap.grid, cfg))
     # The same cells through simulate() (no store, no runner) give the same codes.
     np.testing.assert_array_equal(simulate.simulate(cfg, amap.grid.errors(np.arange(12))), codes)
     again = run([*command, "sim.batch_size=5"], tmp_path)  # another batch size resumes

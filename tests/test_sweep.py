@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from taskpose_mjx.core import acceptance_map
+from taskpose_mjx.core import acceptance_map, store_config
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.outcomes import Outcome
 from taskpose_mjx.sim.sweep import (
@@ -156,7 +156,7 @@ def test_changed_grid_is_refused_naming_both_hashes_and_the_difference(tmp_path)
     other = ErrorGrid((0.02, 0.02, 0.01), 0.005, (0.0, np.pi / 15, np.pi), np.pi / 15)
     with pytest.raises(acceptance_map.AcceptanceMapError) as info:
         sweep(store, grid=other)
-    new = acceptance_map.config_hash(outcome_config(other, FakeConfig()))
+    new = store_config.config_hash(outcome_config(other, FakeConfig()))
     message = str(info.value)
     assert old in message and new in message and old != new
     assert "grid.t_step: 0.01 -> 0.005" in message

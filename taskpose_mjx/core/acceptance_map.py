@@ -21,8 +21,6 @@ success, 4 invalid).
 
 import contextlib
 import dataclasses
-import hashlib
-import json
 import math
 import os
 import shutil
@@ -41,6 +39,7 @@ from zarr.core.buffer import Buffer
 from zarr.storage import LocalStore
 
 from taskpose_mjx.core.grid import AXIS_NAMES, ErrorGrid
+from taskpose_mjx.core.store_config import config_diff, config_hash
 from taskpose_mjx.outcomes import SIMULATED, Outcome
 
 SCHEMA_VERSION = 1
@@ -86,45 +85,6 @@ def shard_shape(grid: ErrorGrid) -> tuple[int, ...]:
     for axis in (1, 2):
         shard.append(math.ceil(grid.shape[axis] / chunk[axis]) * chunk[axis])
     return (*shard, *grid.shape[_LEADING:])
-
-
-def canonical_json(value: object) -> str:
-    """The canonical JSON text of a JSON-safe value (sorted keys, no whitespace, no NaN)."""
-    return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
-
-
-def _floats(value: object) -> object:
-    # `grip_force=40` on the command line and `40.0` in a yaml file are the same config.
-    if isinstance(value, Mapping):
-        return {k: _floats(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_floats(v) for v in value]
-    if isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    return value
-
-
-def config_hash(config: Mapping) -> str:
-    """sha256 (hex) of the canonical JSON of an outcome-relevant config, integers as floats."""
-    return hashlib.sha256(canonical_json(_floats(config)).encode()).hexdigest()
-
-
-def config_diff(old: object, new: object, prefix: str = "") -> list[str]:
-    """Human-readable differences between two JSON-safe configs, as `key.path: old -> new`."""
-    if isinstance(old, Mapping) and isinstance(new, Mapping):
-        out = []
-        for key in sorted(set(old) | set(new), key=str):
-            path = f"{prefix}.{key}" if prefix else str(key)
-            if key not in new:
-                out.append(f"{path}: {canonical_json(old[key])} -> (absent)")
-            elif key not in old:
-                out.append(f"{path}: (absent) -> {canonical_json(new[key])}")
-            else:
-                out.extend(config_diff(old[key], new[key], path))
-        return out
-    if canonical_json(old) != canonical_json(new):
-        return [f"{prefix or '(root)'}: {canonical_json(old)} -> {canonical_json(new)}"]
-    return []
 
 
 def versions() -> dict:
