@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 
 from taskpose_mjx.outcomes import Outcome
 from taskpose_mjx.sim import boundary as simulate
-from taskpose_mjx.sim import objects
+from taskpose_mjx.sim import grippers, objects
 from taskpose_mjx.sim.scenes import grasp as scene
 from taskpose_mjx.sim.tasks import grasp, grasp_native
 from taskpose_mjx.sim.tasks.grasp import Measures
@@ -178,7 +178,9 @@ def test_cracker_box_boundary_along_closing_axis():
     long_axis = int(
         np.argmax(np.where(np.arange(3) == 2, 0.0, obj.extents) * (np.arange(3) != axis))
     )
-    clearance = (scene.STROKE - obj.extents[axis]) / 2  # open gap each side
+    clearance = (
+        grippers.gripper(cfg.gripper.name).stroke - obj.extents[axis]
+    ) / 2  # open gap each side
     assert obj.extents[long_axis] > obj.extents[axis] and clearance == pytest.approx(0.0125)
     step = clearance + 0.0075  # 2 cm: past the clearance by more than half a pad's thickness
     errors = np.zeros((4, 6))
@@ -205,7 +207,8 @@ def test_pregrasp_in_table_is_invalid_never_success():
     cfg = grasp.default_config("cracker_box")
     obj = objects.load_object(cfg.object)
     m = scene.build_model(obj, cfg.gripper, cfg.sim)
-    pad_tip = scene.gripper_corners(m)[:, 2].max()  # deepest point along the approach axis
+    idx = scene.scene_index(m, grippers.gripper(cfg.gripper.name))
+    pad_tip = scene.gripper_corners(m, idx)[:, 2].max()  # deepest point along the approach axis
     # The pre-grasp tool sits pregrasp_offset above the grasp pose; tz lowers it.
     reach = obj.T_og[2, 3] + cfg.task.pregrasp_offset - pad_tip
     errors = np.zeros((3, 6))

@@ -6,11 +6,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from taskpose_mjx.sim import objects
+from taskpose_mjx.sim import grippers, objects
 from taskpose_mjx.sim.scenes import grasp as scene
 from taskpose_mjx.sim.scenes.grasp import GripperConfig, SimConfig
 
 OBJECTS = ("cracker_box", "mustard_bottle", "bleach_cleanser", "bowl", "mug")
+GRIPPER = grippers.gripper("2f85")
 
 
 @pytest.fixture(scope="module")
@@ -31,20 +32,20 @@ def test_gripper_geometry_is_2f85_class(box_model):
     (gl, size_l), (gr, _) = _geom_box(m, "left_pad"), _geom_box(m, "right_pad")
     # Open: 85 mm between the pads' inner faces, pads 22 mm wide, the tool origin midway.
     inner = d.geom_xpos[gl][1] - size_l[1] - (d.geom_xpos[gr][1] + size_l[1])
-    assert inner == pytest.approx(scene.STROKE, abs=1e-9)
-    assert 2 * size_l[0] == pytest.approx(0.022)
-    tcp = d.site_xpos[scene.scene_index(m).tcp_site]
+    assert inner == pytest.approx(GRIPPER.stroke, abs=1e-9)
+    assert 2 * size_l[0] == pytest.approx(GRIPPER.pad_width) == pytest.approx(0.022)
+    tcp = d.site_xpos[scene.scene_index(m, GRIPPER).tcp_site]
     np.testing.assert_allclose((d.geom_xpos[gl] + d.geom_xpos[gr]) / 2, tcp, atol=1e-12)
     # Closing the joints fully brings the inner faces together.
-    idx = scene.scene_index(m)
+    idx = scene.scene_index(m, GRIPPER)
     for a in idx.finger_actuators:
         jnt = m.actuator_trnid[a, 0]
-        assert m.jnt_range[jnt, 1] == pytest.approx(scene.STROKE / 2)
+        assert m.jnt_range[jnt, 1] == pytest.approx(GRIPPER.stroke / 2)
 
 
 def test_only_table_object_gripper_pairs_collide(box_model):
     _, m = box_model
-    hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, scene.HAND_BODY)
+    hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, GRIPPER.hand_body)
     obj = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, scene.OBJECT_BODY)
 
     def part(g):
@@ -73,7 +74,7 @@ def test_object_mass_and_rest(name):
     assert m.body_subtreemass[body] == pytest.approx(cfg.mass)
     assert m.ngeom - 7 == len(obj.hulls)  # table, 6 gripper geoms, one geom per hull
     # Left alone, the object stays where the rollout places it (settles by far less than a mm).
-    assert scene.settle_drift(m) < 2e-4
+    assert scene.settle_drift(m, scene.scene_index(m, GRIPPER)) < 2e-4
 
 
 def test_physics_options_come_from_the_sim_config(box_model):
@@ -92,13 +93,13 @@ def test_physics_options_come_from_the_sim_config(box_model):
 def test_gripper_corners_match_mujoco_penetration(box_model):
     """The analytic table check agrees with MuJoCo's own collision detection at random poses."""
     _, m = box_model
-    idx = scene.scene_index(m)
-    corners = scene.gripper_corners(m)
+    idx = scene.scene_index(m, GRIPPER)
+    corners = scene.gripper_corners(m, idx)
     assert corners.shape == (24, 3)  # palm and two pads
     rng = np.random.default_rng(0)
     d = mujoco.MjData(m)
     table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table")
-    hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, scene.HAND_BODY)
+    hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, GRIPPER.hand_body)
     seen = set()
     for _ in range(200):
         quat = rng.normal(size=4)

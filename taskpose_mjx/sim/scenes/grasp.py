@@ -1,12 +1,11 @@
 """Scene assembly: a table plane, one object resting at the origin, the 2F-85-class gripper.
 
-The gripper is a package asset (`assets/gripper_2f85.xml`); the table and the object are added to it
-with `mujoco.MjSpec`, so no file is written and no asset is downloaded. Collision bits keep the pairs
+The gripper is a package asset (`grippers.py` names it and its elements); the table and the object
+are added to it with `mujoco.MjSpec`, so no file is written and no asset is downloaded. Collision bits keep the pairs
 few: the table (bit 1) touches the object and the gripper, the object (bit 2) touches the table and the
 gripper, the gripper (bit 4) never touches itself.
 """
 
-import importlib.resources
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -14,14 +13,9 @@ import mujoco
 import numpy as np
 from scipy.spatial import ConvexHull
 
-GRIPPER_ASSET = "gripper_2f85.xml"
+from taskpose_mjx.sim import grippers
+
 OBJECT_BODY = "object"
-HAND_BODY = "hand"
-WRIST_BODY = "wrist"
-TCP_SITE = "tcp"
-PAD_SENSORS = ("left_pad", "right_pad")
-FINGER_ACTUATORS = ("left", "right")
-STROKE = 0.085  # distance between the pads' inner faces when open (m)
 
 _TABLE_BITS = (1, 0)
 _OBJECT_BITS = (2, 1 | 4)
@@ -51,7 +45,7 @@ class GripperConfig:
     """The parallel-jaw gripper.
 
     Attributes:
-        name: which gripper; only the package's `2f85` exists.
+        name: which gripper, a key of `grippers.GRIPPERS`.
         grip_force: force limit of each finger's servo (N). The 2F-85 grips with 20-235 N; 40 N
             holds the heaviest default object (0.41 kg) with a safety factor of about 5 at friction
             0.5 while keeping the pads' penetration, and so the solver's work, small.
@@ -66,8 +60,10 @@ class GripperConfig:
     weld_timeconst: float = 0.02
 
     def __post_init__(self):
-        if self.name != "2f85":
-            raise ValueError(f"gripper.name must be '2f85', got {self.name!r}")
+        if self.name not in grippers.GRIPPERS:
+            raise ValueError(
+                f"gripper.name must be one of {list(grippers.GRIPPERS)}, got {self.name!r}"
+            )
         for field in ("grip_force", "kp", "weld_timeconst"):
             if not getattr(self, field) > 0:
                 raise ValueError(f"gripper.{field} must be positive, got {getattr(self, field)}")
@@ -168,16 +164,12 @@ class SceneIndex:
 
     object_body: int
     object_qpos: int  # first of the object's 7 free-joint coordinates
+    hand_body: int
     hand_qpos: int  # first of the hand's 7 free-joint coordinates
     tcp_site: int
     wrist_mocap: int
     pad_sensors: tuple[int, int]  # sensordata addresses of the two touch sensors
     finger_actuators: tuple[int, int]
-
-
-def gripper_xml() -> str:
-    """The gripper's MJCF text, read from the package's assets."""
-    return importlib.resources.files("taskpose_mjx.assets").joinpath(GRIPPER_ASSET).read_text()
 
 
 def build_spec(
@@ -188,14 +180,15 @@ def build_spec(
     Args:
         obj: the object; its convex hulls become its collision geoms (one mesh geom each), with the
             mass shared out by hull volume.
-        gripper: finger force, gain and weld softness.
+        gripper: which gripper, its finger force, gain and weld softness.
         sim: physics options.
         visual: also add the object's visual mesh, a light and a floor texture (for rendering).
 
     Returns:
         The spec; `spec.compile()` gives the model.
     """
-    spec = mujoco.MjSpec.from_string(gripper_xml())
+    facts = grippers.gripper(gripper.name)
+    spec = mujoco.MjSpec.from_string(facts.xml())
     spec.modelname = f"grasp_{obj.name}"
     opt = spec.option
     opt.timestep = sim.timestep
@@ -206,11 +199,12 @@ def build_spec(
     opt.integrator = _INTEGRATORS[sim.integrator]
     opt.impratio = sim.impratio
 
-    for act in spec.actuators:
+    for name in facts.finger_actuators:
+        act = spec.actuator(name)
         act.gainprm[0] = gripper.kp
         act.biasprm[1] = -gripper.kp
         act.forcerange = [-gripper.grip_force, gripper.grip_force]
-    spec.equalities[0].solref = [gripper.weld_timeconst, 1.0]
+    spec.equality(facts.weld).solref = [gripper.weld_timeconst, 1.0]
 
     world = spec.worldbody
     table = world.add_geom(
@@ -270,8 +264,16 @@ def build_model(
     return build_spec(obj, gripper, sim, visual).compile()
 
 
-def scene_index(m: mujoco.MjModel) -> SceneIndex:
-    """Looks up the object, hand, tool site, wrist target, touch sensors and finger actuators."""
+def scene_index(m: mujoco.MjModel, gripper: grippers.Gripper) -> SceneIndex:
+    """Looks up the object, hand, tool site, wrist target, touch sensors and finger actuators.
+
+    Args:
+        m: a scene of `build_model`.
+        gripper: the facts of the scene's gripper (`grippers.gripper(cfg.gripper.name)`).
+
+    Raises:
+        ValueError: naming an element the scene lacks.
+    """
 
     def id_(kind: mujoco.mjtObj, name: str) -> int:
         i = mujoco.mj_name2id(m, kind, name)
@@ -280,21 +282,24 @@ def scene_index(m: mujoco.MjModel) -> SceneIndex:
         return i
 
     obj_body = id_(mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)
-    hand_body = id_(mujoco.mjtObj.mjOBJ_BODY, HAND_BODY)
+    hand_body = id_(mujoco.mjtObj.mjOBJ_BODY, gripper.hand_body)
     return SceneIndex(
         object_body=obj_body,
         object_qpos=int(m.jnt_qposadr[m.body_jntadr[obj_body]]),
+        hand_body=hand_body,
         hand_qpos=int(m.jnt_qposadr[m.body_jntadr[hand_body]]),
-        tcp_site=id_(mujoco.mjtObj.mjOBJ_SITE, TCP_SITE),
-        wrist_mocap=int(m.body_mocapid[id_(mujoco.mjtObj.mjOBJ_BODY, WRIST_BODY)]),
+        tcp_site=id_(mujoco.mjtObj.mjOBJ_SITE, gripper.tcp_site),
+        wrist_mocap=int(m.body_mocapid[id_(mujoco.mjtObj.mjOBJ_BODY, gripper.wrist_body)]),
         pad_sensors=tuple(
-            int(m.sensor_adr[id_(mujoco.mjtObj.mjOBJ_SENSOR, s)]) for s in PAD_SENSORS
+            int(m.sensor_adr[id_(mujoco.mjtObj.mjOBJ_SENSOR, s)]) for s in gripper.pad_sensors
         ),
-        finger_actuators=tuple(id_(mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in FINGER_ACTUATORS),
+        finger_actuators=tuple(
+            id_(mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in gripper.finger_actuators
+        ),
     )
 
 
-def gripper_corners(m: mujoco.MjModel) -> np.ndarray:
+def gripper_corners(m: mujoco.MjModel, idx: SceneIndex) -> np.ndarray:
     """Corners (n, 3) of the gripper's colliding boxes in the tool frame, fingers open.
 
     The pre-grasp table check transforms these points by the pre-grasp pose: a box is inside the
@@ -304,10 +309,9 @@ def gripper_corners(m: mujoco.MjModel) -> np.ndarray:
         ValueError: if a colliding gripper geom is not a box.
     """
     d = mujoco.MjData(m)
-    idx = scene_index(m)
     d.qpos[idx.hand_qpos : idx.hand_qpos + 7] = [0, 0, 0, 1, 0, 0, 0]
     mujoco.mj_kinematics(m, d)
-    hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, HAND_BODY)
+    hand = idx.hand_body
     signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, -1).T
     corners = []
     for g in range(m.ngeom):
@@ -320,7 +324,7 @@ def gripper_corners(m: mujoco.MjModel) -> np.ndarray:
     return np.concatenate(corners)
 
 
-def settle(m: mujoco.MjModel, duration: float = 0.5) -> np.ndarray:
+def settle(m: mujoco.MjModel, idx: SceneIndex, duration: float = 0.5) -> np.ndarray:
     """The object's free-joint coordinates (7,) after resting alone on the table for `duration` s.
 
     A decomposed real mesh need not stand exactly flat at z = 0 (its hulls' lowest vertices are not
@@ -328,7 +332,6 @@ def settle(m: mujoco.MjModel, duration: float = 0.5) -> np.ndarray:
     hand is parked out of reach, 0.8 m up.
     """
     d = mujoco.MjData(m)
-    idx = scene_index(m)
     d.qpos[idx.hand_qpos : idx.hand_qpos + 3] = [0, 0, 0.8]
     d.mocap_pos[idx.wrist_mocap] = [0, 0, 0.8]
     for _ in range(round(duration / m.opt.timestep)):
@@ -336,7 +339,7 @@ def settle(m: mujoco.MjModel, duration: float = 0.5) -> np.ndarray:
     return d.qpos[idx.object_qpos : idx.object_qpos + 7].copy()
 
 
-def settle_drift(m: mujoco.MjModel, duration: float = 0.5) -> float:
+def settle_drift(m: mujoco.MjModel, idx: SceneIndex, duration: float = 0.5) -> float:
     """How far (m) the object's origin moves from where it was built when left alone (`settle`)."""
-    o = scene_index(m).object_qpos
-    return float(np.linalg.norm(settle(m, duration)[:3] - m.qpos0[o : o + 3]))
+    o = idx.object_qpos
+    return float(np.linalg.norm(settle(m, idx, duration)[:3] - m.qpos0[o : o + 3]))

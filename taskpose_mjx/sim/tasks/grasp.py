@@ -24,7 +24,7 @@ from mujoco import mjx
 from taskpose_mjx.config import check_task_sections, from_dict
 from taskpose_mjx.core import se3
 from taskpose_mjx.outcomes import Outcome
-from taskpose_mjx.sim import objects
+from taskpose_mjx.sim import grippers, objects
 from taskpose_mjx.sim.scenes.grasp import (
     GripperConfig,
     SceneIndex,
@@ -33,8 +33,6 @@ from taskpose_mjx.sim.scenes.grasp import (
     scene_index,
     settle,
 )
-
-_TRAVEL = 0.0425  # finger joint range (m): the pads meet at the end
 
 
 @dataclass(frozen=True)
@@ -218,12 +216,12 @@ def rollout_params(
     """
     # A closed target past the end of travel by force/kp saturates the grip force on any object,
     # however thin its wall (the joint limit stops the fingers, not the servo).
-    closed = _TRAVEL + cfg.gripper.grip_force / cfg.gripper.kp
+    closed = grippers.gripper(cfg.gripper.name).travel + cfg.gripper.grip_force / cfg.gripper.kp
     sched = schedule(cfg.task, cfg.sim.timestep, closed)
-    idx = scene_index(m)
+    idx = scene_index(m, grippers.gripper(cfg.gripper.name))
     q_og = np.zeros(4)
     mujoco.mju_mat2Quat(q_og, np.asarray(T_og, np.float64)[:3, :3].ravel())
-    rest = settle(m)
+    rest = settle(m, idx)
     t_wo = np.eye(4)
     r_wo = np.zeros(9)
     mujoco.mju_quat2Mat(r_wo, rest[3:])
@@ -235,7 +233,7 @@ def rollout_params(
         back=jp.asarray(sched.back, f32),
         lift=jp.asarray(sched.lift, f32),
         grip=jp.asarray(sched.grip, f32),
-        corners=jp.asarray(gripper_corners(m), f32),
+        corners=jp.asarray(gripper_corners(m, idx), f32),
         object_qpos=jp.asarray(rest, f32),
         T_wo=jp.asarray(t_wo, f32),
         model=m,
