@@ -26,8 +26,7 @@ import numpy as np
 import yaml
 
 from taskpose_mjx.core.grid import ErrorGrid
-from taskpose_mjx.sim import objects
-from taskpose_mjx.sim.boundary import MjxSimulator, NativeSimulator
+from taskpose_mjx.sim import boundary, objects
 from taskpose_mjx.sim.sweep import run_sweep
 from taskpose_mjx.sim.tasks import grasp
 
@@ -58,11 +57,9 @@ def gpu_memory_used_mib() -> float | None:
 
 
 def run_batches(sim, errors: np.ndarray) -> tuple[np.ndarray, float]:
-    """Codes of `errors` (a multiple of the batch size) and the wall time, two batches in flight."""
-    b = sim.batch_size
+    """Codes of `errors` (`boundary.run_batches`) and the wall time."""
     t0 = time.perf_counter()
-    thunks = [sim.dispatch(errors[i : i + b]) for i in range(0, len(errors), b)]
-    codes = np.concatenate([t() for t in thunks])
+    codes = boundary.run_batches(sim, errors)
     return codes, time.perf_counter() - t0
 
 
@@ -85,7 +82,7 @@ def measure_object(name: str, args, grid: ErrorGrid, rng: np.random.Generator) -
     native_cfg = dataclasses.replace(
         cfg, sim=dataclasses.replace(cfg.sim, backend="native", batch_size=len(errors))
     )
-    native = NativeSimulator(native_cfg, obj)
+    native = grasp.make_simulator(native_cfg, obj)
     run_batches(native, errors)  # the first run starts the workers and builds their models
     native_codes, native_s = run_batches(native, errors)
     native.close()
@@ -101,7 +98,7 @@ def measure_object(name: str, args, grid: ErrorGrid, rng: np.random.Generator) -
         mjx_cfg = dataclasses.replace(
             cfg, sim=dataclasses.replace(cfg.sim, backend="mjx", batch_size=b)
         )
-        sim = MjxSimulator(mjx_cfg, obj)
+        sim = grasp.make_simulator(mjx_cfg, obj)
         reps = max(1, math.ceil(len(errors) / b))
         padded = np.resize(errors, (reps * b, 6))
         t0 = time.perf_counter()
@@ -110,7 +107,7 @@ def measure_object(name: str, args, grid: ErrorGrid, rng: np.random.Generator) -
         codes, run_s = run_batches(sim, np.resize(errors, (max(2, reps) * b, 6)))
         rate = len(codes) * steps / run_s
         entry = {
-            "impl": sim.impl,
+            "impl": sim.config.sim.impl,
             "batch": b,
             "compile_s": compile_s,
             "env_steps_s": rate,
@@ -131,8 +128,8 @@ def measure_object(name: str, args, grid: ErrorGrid, rng: np.random.Generator) -
         )
         store = Path(args.store_dir) / f"{name}.zarr"
         shutil.rmtree(store, ignore_errors=True)
-        sim = MjxSimulator(full_cfg, obj)
-        summary = run_sweep(store, grid, sim, full_cfg, progress=False)
+        sim = grasp.make_simulator(full_cfg, obj)
+        summary = run_sweep(store, grid, sim, progress=False)
         row["full_grid"] = dataclasses.asdict(summary)
         print(json.dumps({"object": name, "full_grid": row["full_grid"]}), flush=True)
     return row

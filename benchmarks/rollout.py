@@ -22,7 +22,6 @@ import yaml
 
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.sim import objects
-from taskpose_mjx.sim.boundary import MjxSimulator, NativeSimulator
 from taskpose_mjx.sim.scenes.grasp import build_model
 from taskpose_mjx.sim.tasks import grasp, grasp_native
 
@@ -55,14 +54,17 @@ def _time_two_calls(sim, backend: str, n: int) -> dict:
 
 
 def bench_mjx(cfg, obj, batch: int, impl: str) -> dict:
-    sim = MjxSimulator(
-        dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, impl=impl, batch_size=batch)), obj
+    sim = grasp.make_simulator(
+        dataclasses.replace(
+            cfg, sim=dataclasses.replace(cfg.sim, backend="mjx", impl=impl, batch_size=batch)
+        ),
+        obj,
     )
-    return _time_two_calls(sim, f"mjx {sim.impl}", batch)
+    return _time_two_calls(sim, f"mjx {sim.config.sim.impl}", batch)
 
 
 def bench_native_pool(cfg, obj, cells: int) -> dict:
-    sim = NativeSimulator(
+    sim = grasp.make_simulator(
         dataclasses.replace(
             cfg, sim=dataclasses.replace(cfg.sim, backend="native", batch_size=cells, workers=0)
         ),
@@ -73,9 +75,9 @@ def bench_native_pool(cfg, obj, cells: int) -> dict:
 
 def bench_native_single(cfg, obj, cells: int) -> dict:
     m = build_model(obj, cfg.gripper, cfg.sim)
-    params = grasp.rollout_params(cfg, m, obj.T_og, "jax")
-    poses = grasp_native.tool_poses(grid_errors(cells), params)
-    d, p = mujoco.MjData(m), grasp_native.numpy_params(params)
+    p = grasp_native.native_params(cfg, m, obj.T_og)
+    poses = grasp_native.tool_poses(grid_errors(cells), p)
+    d = mujoco.MjData(m)
     t = time.perf_counter()
     grasp_native.run_cells(m, d, poses, p)
     run = time.perf_counter() - t

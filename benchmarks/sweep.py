@@ -41,7 +41,7 @@ def measure(cfg: grasp.GraspConfig, grid: ErrorGrid, out: Path) -> dict:
         t1 = time.perf_counter()
         sim.dispatch(np.zeros((sim.batch_size, 6)))()
         t2 = time.perf_counter()
-        summary = run_sweep(out, grid, sim, cfg, progress=False)
+        summary = run_sweep(out, grid, sim, progress=False)
     finally:
         sim.close()
     return {

@@ -1,8 +1,11 @@
-"""Command-line entry points: `taskpose-sweep`, `taskpose-render` (Hydra) and `taskpose-score`.
+"""Command-line entry points: `taskpose-sweep`, `taskpose-render`, `taskpose-evaluate` (Hydra) and
+`taskpose-score`.
 
 This is the only module that sees Hydra. Each app turns its `DictConfig` into plain containers once,
 validates them and builds the frozen task config and the `ErrorGrid` before anything is simulated or
-jitted; a bad config ends the process with a one-line message and exit status 2.
+jitted; a bad config ends the process with a one-line message and exit status 2. The apps dispatch
+on the task protocol (`sim/tasks/__init__.py`): a task without a decision experiment or without
+anything to draw is refused by `taskpose-evaluate` or `taskpose-render` in the same way.
 """
 
 import argparse
@@ -19,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.sim import tasks
 from taskpose_mjx.sim.sweep import RandomizeConfig, physics_draws
 
 TASK_KEYS = ("task", "object", "gripper", "sim")
@@ -37,7 +41,7 @@ class SweepJob:
     """Everything `taskpose-sweep` needs, validated.
 
     Attributes:
-      task_module: the task module (`taskpose_mjx.sim.tasks.<task>`), providing `make_simulator`.
+      task: the task (`tasks.get(name)`), providing `make_simulator`.
       task_config: its frozen config.
       grid: the error grid.
       store: the store path.
@@ -46,7 +50,7 @@ class SweepJob:
       draw_configs: the task config of each draw, the nominal one first (one when not randomised).
     """
 
-    task_module: ModuleType
+    task: tasks.Task
     task_config: Any
     grid: ErrorGrid
     store: Path
@@ -90,16 +94,18 @@ def _randomize(d: Mapping) -> tuple[dict, RandomizeConfig]:
         raise ConfigError(f"sim.randomize: {e}") from None
 
 
-def _task_config(d: Mapping, task_name: str) -> tuple[ModuleType, Any]:
+def _task(name: str) -> tasks.Task:
+    try:
+        return tasks.get(name)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
+def _task_config(d: Mapping, task_name: str) -> tuple[tasks.Task, Any]:
     d, _ = _randomize(d)
+    task = _task(task_name)
     try:
-        module = importlib.import_module(f"taskpose_mjx.sim.tasks.{task_name}")
-    except ModuleNotFoundError:
-        raise ConfigError(
-            f"task {task_name!r} has no module taskpose_mjx.sim.tasks.{task_name}"
-        ) from None
-    try:
-        return module, module.config_from_dict({k: d[k] for k in TASK_KEYS})
+        return task, task.config_from_dict({k: d[k] for k in TASK_KEYS})
     except (KeyError, TypeError, ValueError) as e:
         raise ConfigError(f"{type(e).__name__}: {e}") from None
 
@@ -129,13 +135,13 @@ def sweep_job(d: Mapping, task_name: str) -> SweepJob:
     _check_keys(d, SWEEP_KEYS)
     grid = grid_from_dict(d["grid"])
     _, randomize = _randomize(d)
-    module, task_config = _task_config(d, task_name)
+    task, task_config = _task_config(d, task_name)
     try:
         configs, _ = physics_draws(task_config, randomize)
     except ValueError as e:
         raise ConfigError(str(e)) from None
     progress = bool(d.get("progress", True))
-    return SweepJob(module, task_config, grid, Path(d["store"]), progress, randomize, configs)
+    return SweepJob(task, task_config, grid, Path(d["store"]), progress, randomize, configs)
 
 
 def _fail(prog: str, e: Exception) -> None:
@@ -163,7 +169,7 @@ def _sweep_app(cfg: Any) -> None:
     try:
         job = sweep_job(*_resolved(cfg))
         # Refuse a store that cannot be resumed before a simulator is built or compiled.
-        config = outcome_config(job.grid, job.task_config, job.randomize)
+        config = outcome_config(job.grid, job.task.resolve_config(job.task_config), job.randomize)
         resuming = check_resumable(job.store, config)
     except Exception as e:  # noqa: BLE001 - any config failure becomes the one-line message
         _fail("taskpose-sweep", e)
@@ -173,12 +179,11 @@ def _sweep_app(cfg: Any) -> None:
     simulators = []
     try:
         for draw in job.draw_configs:
-            simulators.append(job.task_module.make_simulator(draw))
+            simulators.append(job.task.make_simulator(draw))
         summary = run_sweep(
             job.store,
             job.grid,
             simulators if job.randomize.active else simulators[0],
-            job.task_config,
             randomize=job.randomize,
             progress=job.progress,
         )
@@ -199,49 +204,53 @@ def _render_app(cfg: Any) -> None:
             raise ConfigError(
                 f"error must be six finite numbers (tx, ty, tz, rx, ry, rz), got {d['error']}"
             )
-        _, task_config = _task_config(d, task_name)
+        task, task_config = _task_config(d, task_name)
+        if task.render is None:
+            raise ConfigError(f"task {task.name!r} has nothing to render; {_tasks_with('render')}")
     except Exception as e:  # noqa: BLE001 - any config failure becomes the one-line message
         _fail("taskpose-render", e)
-    from taskpose_mjx.sim.render import render_rollout
-
-    frames = render_rollout(
+    paths = task.render(
         task_config, error, Path(d["out_dir"]), width=int(d["width"]), height=int(d["height"])
     )
-    print(f"wrote {len(frames)} frames to {d['out_dir']}")
+    print(f"wrote {len(paths)} images to {d['out_dir']}")
 
 
-# Keys of conf/evaluate.yaml that the IK experiment shares; the rest configure the grasp one.
-IK_EVALUATE_KEYS = ("objects", "seed", "policy", "results_dir", "progress")
+def _tasks_with(hook: str) -> str:
+    have = [n for n in tasks.names() if getattr(tasks.get(n), hook) is not None]
+    return f"tasks that have one: {', '.join(have) or 'none'}"
+
+
+def evaluate_job(d: Mapping, task_name: str) -> tuple[ModuleType, Any]:
+    """Validates a resolved `taskpose-evaluate` config: the task's experiment module and config.
+
+    Args:
+      d: the resolved config without its `task` node (the experiment's keys,
+        `conf/experiment/<task>.yaml`).
+      task_name: the selected task.
+
+    Raises:
+      ConfigError: when the task has no decision experiment, or on a bad key or value.
+    """
+    task = _task(task_name)
+    if task.experiment is None:
+        raise ConfigError(
+            f"task {task.name!r} has no decision experiment; {_tasks_with('experiment')}"
+        )
+    experiment = importlib.import_module(task.experiment)
+    try:
+        return experiment, experiment.config_from_dict(d)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(str(e)) from None
 
 
 def _evaluate_app(cfg: Any) -> None:
-    from hydra.core.hydra_config import HydraConfig
-    from omegaconf import OmegaConf
-
-    from taskpose_mjx.evaluation.experiments import grasp as experiment
-    from taskpose_mjx.evaluation.experiments import ik as experiment_ik
-
-    d = OmegaConf.to_container(cfg, resolve=True)
-    del d["task"]  # the experiments build their task configs per object
-    task = HydraConfig.get().runtime.choices["task"]
     try:
-        if task == "grasp":
-            config = experiment.config_from_dict(d)
-        elif task == "ik":
-            base = experiment.config_from_dict(d)
-            config = experiment_ik.IkExperimentConfig(
-                **{k: getattr(base, k) for k in IK_EVALUATE_KEYS}
-            )
-        else:
-            raise ConfigError(f"taskpose-evaluate has experiments for grasp and ik, not {task!r}")
+        d, task_name = _resolved(cfg)
+        del d["task"]  # the experiments build their task configs per object
+        experiment, config = evaluate_job(d, task_name)
     except Exception as e:  # noqa: BLE001 - any config failure becomes the one-line message
         _fail("taskpose-evaluate", e)
-    if task == "grasp":
-        results = experiment.run(config)
-        print(experiment.markdown_table(results))
-    else:
-        experiment_ik.run(config)
-        print(Path(config.results_dir, "table_ik.md").read_text())
+    print(experiment.report(experiment.run(config)))
 
 
 def _hydra_main(app: Any, config_name: str) -> None:

@@ -62,7 +62,7 @@ def test_sweep_job_converts_to_frozen_config_and_refuses_typos():
         sweep_job({**sweep_dict(), "stroe": "x"}, "grasp")
     with pytest.raises(ConfigError, match="lift_hieght"):
         sweep_job(sweep_dict(task={"lift_hieght": 0.2}), "grasp")
-    with pytest.raises(ConfigError, match="no module"):
+    with pytest.raises(ConfigError, match="unknown task 'juggle'; known tasks: grasp, ik"):
         sweep_job(sweep_dict(), "juggle")
 
 
@@ -126,7 +126,7 @@ def test_bundled_example_regenerates_from_its_seed():
 
 @pytest.mark.slow  # one to two minutes on 2 cores: three process-pool start-ups
 def test_native_sweep_from_the_command_line_resumes_and_matches_simulate(tmp_path):
-    from taskpose_mjx.sim import boundary as simulate
+    from taskpose_mjx.sim import tasks
     from taskpose_mjx.sim.sweep import outcome_config
 
     tiny = ["grid.t_limits=[0,0,0]", f"grid.r_limits=[0,0,{np.pi}]", f"grid.r_step={np.pi / 6}"]
@@ -149,7 +149,7 @@ def test_native_sweep_from_the_command_line_resumes_and_matches_simulate(tmp_pat
     )  # fmt: skip
     assert attrs["config_hash"] == store_config.config_hash(outcome_config(amap.grid, cfg))
     # The same cells through simulate() (no store, no runner) give the same codes.
-    np.testing.assert_array_equal(simulate.simulate(cfg, amap.grid.errors(np.arange(12))), codes)
+    np.testing.assert_array_equal(tasks.simulate(cfg, amap.grid.errors(np.arange(12))), codes)
     again = run([*command, "sim.batch_size=5"], tmp_path)  # another batch size resumes
     assert again.returncode == 0 and "complete, nothing to simulate" in again.stdout
     # Determinism: a second store of the same config (another batch size) has the same bytes.

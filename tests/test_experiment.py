@@ -26,10 +26,8 @@ def errors_numpy(estimate, samples):
 
 
 def test_evaluate_yaml_is_the_default_config():
-    text = resources.files("taskpose_mjx.conf").joinpath("evaluate.yaml").read_text()
-    d = yaml.safe_load(text)
-    d.pop("defaults"), d.pop("hydra")
-    assert experiment.config_from_dict(d) == experiment.default_config()
+    text = resources.files("taskpose_mjx.conf").joinpath("experiment/grasp.yaml").read_text()
+    assert experiment.config_from_dict(yaml.safe_load(text)) == experiment.default_config()
 
 
 def test_config_refuses_unknown_keys():
@@ -37,7 +35,7 @@ def test_config_refuses_unknown_keys():
         experiment.config_from_dict({"seeds": 3})
     with pytest.raises(ValueError, match="unknown policy config keys"):
         experiment.config_from_dict({"policy": {"ours_treshold": 0.5}})
-    with pytest.raises(ValueError, match="grid needs"):
+    with pytest.raises(ValueError, match="bad grid config"):
         experiment.config_from_dict({"grid": {"t_limits": [0, 0, 0]}})
     with pytest.raises(ValueError, match="objects"):
         experiment.config_from_dict({"objects": ["teapot"]})
@@ -159,7 +157,7 @@ def test_evaluator_end_to_end(tmp_path):
     grasp_cfg = dataclasses.replace(grasp.default_config("cracker_box"), sim=cfg.sim)
     obj = objects.load_object(grasp_cfg.object)
     m = build_model(obj, grasp_cfg.gripper, grasp_cfg.sim)
-    params = grasp.rollout_params(grasp_cfg, m, obj.T_og, "jax")
+    params = grasp_native.native_params(grasp_cfg, m, obj.T_og)
     executed = [r for r in results.records if r.view]
     for r in executed:
         seed = experiment.trial_seed(cfg.seed, "cracker_box", r.trial)
@@ -171,7 +169,7 @@ def test_evaluator_end_to_end(tmp_path):
         m,
         mujoco.MjData(m),
         grasp_native.tool_poses(errors, params),
-        grasp_native.numpy_params(params),
+        params,
     )
     assert [r.code for r in executed] == codes.tolist()
     assert results.sweeps["cracker_box"].startswith("cells 12 (computed now 12)")

@@ -18,10 +18,9 @@ import yaml
 from scipy.spatial.transform import Rotation
 
 from taskpose_mjx.outcomes import Outcome
-from taskpose_mjx.sim import boundary as simulate
-from taskpose_mjx.sim import grippers, objects
+from taskpose_mjx.sim import grippers, objects, tasks
 from taskpose_mjx.sim.scenes import grasp as scene
-from taskpose_mjx.sim.tasks import grasp, grasp_native
+from taskpose_mjx.sim.tasks import grasp, grasp_mjx, grasp_native
 from taskpose_mjx.sim.tasks.grasp import Measures
 
 OBJECTS = objects.PROCEDURAL_OBJECTS
@@ -33,12 +32,12 @@ COACD_CACHE = Path(__file__).resolve().parent / "data" / "coacd"
 
 
 def native_codes(cfg: grasp.GraspConfig, errors) -> np.ndarray:
-    """Native outcome codes in this process (the pool of `simulate` is tested once, below)."""
+    """Native outcome codes in this process (the pool is tested once, below)."""
     obj = objects.load_object(cfg.object)
     m = scene.build_model(obj, cfg.gripper, cfg.sim)
-    params = grasp.rollout_params(cfg, m, obj.T_og, "jax")
+    params = grasp_native.native_params(cfg, m, obj.T_og)
     poses = grasp_native.tool_poses(np.asarray(errors, float), params)
-    return grasp_native.run_cells(m, mujoco.MjData(m), poses, grasp_native.numpy_params(params))
+    return grasp_native.run_cells(m, mujoco.MjData(m), poses, params)
 
 
 def _yaml(group: str, name: str) -> dict:
@@ -83,12 +82,12 @@ def test_tool_pose_is_inverse_error_times_grasp():
     t_og = np.eye(4)
     t_og[:3, :3] = Rotation.from_euler("xyz", [np.pi, 0.2, np.pi / 2]).as_matrix()
     t_og[:3, 3] = [0.01, -0.02, 0.19]
-    params = grasp.rollout_params(cfg, m, t_og, "jax")
+    params = grasp_mjx.device_params(grasp.rollout_params(cfg, m, t_og, "jax"))
     t_wo = np.asarray(params.T_wo, float)
     np.testing.assert_allclose(t_wo, np.eye(4), atol=1e-3)  # the box rests where it was built
     rng = np.random.default_rng(1)
     errors = np.concatenate([rng.uniform(-0.05, 0.05, (20, 3)), rng.uniform(-3, 3, (20, 3))], 1)
-    pos, quat, rot = (np.asarray(a, float) for a in grasp.tool_pose(errors, params))
+    pos, quat, rot = (np.asarray(a, float) for a in grasp_mjx.tool_pose(errors, params))
     for e, p, q, r in zip(errors, pos, quat, rot, strict=True):
         eps = np.eye(4)
         eps[:3, :3] = Rotation.from_euler("xyz", e[3:]).as_matrix()
@@ -148,7 +147,7 @@ def test_classify_numpy_and_jax_agree(kw, code):
     ms = _measures(**kw)
     assert grasp.classify(ms, task, np) == code
     as_jax = Measures(*(jp.asarray(v) for v in ms))
-    assert int(grasp.classify(as_jax, task)) == code
+    assert int(grasp.classify(as_jax, task, jp)) == code
 
 
 @pytest.mark.parametrize("name", OBJECTS)
@@ -170,7 +169,7 @@ def test_zero_error_succeeds_on_real_meshes(name, tmp_path, monkeypatch):
 
 def test_cracker_box_boundary_along_closing_axis():
     """A lateral error beyond the finger clearance lands a pad on the box; along the box's long
-    side the same error still grasps. Run through `simulate` (native process pool)."""
+    side the same error still grasps. Run through `tasks.simulate` (the native process pool)."""
     cfg = grasp.default_config("cracker_box")
     obj = objects.load_object(cfg.object)
     closing = obj.T_og[:3, 1]  # tool y in the object frame
@@ -187,7 +186,7 @@ def test_cracker_box_boundary_along_closing_axis():
     errors[0, axis], errors[1, axis] = step, -step
     errors[2, long_axis], errors[3, long_axis] = step, -step
     sim = dataclasses.replace(cfg.sim, backend="native", workers=2)
-    codes = simulate.simulate(dataclasses.replace(cfg, sim=sim), errors)
+    codes = tasks.simulate(dataclasses.replace(cfg, sim=sim), errors)
     np.testing.assert_array_equal(
         codes, [Outcome.FAILURE, Outcome.FAILURE, Outcome.SUCCESS, Outcome.SUCCESS]
     )
@@ -224,7 +223,7 @@ def test_pregrasp_in_table_is_invalid_never_success():
 def test_metadata_is_json_safe_and_complete():
     cfg = grasp.default_config("mug")
     obj = objects.load_object(cfg.object)
-    attrs = simulate.metadata(cfg, obj)
+    attrs = grasp.metadata(cfg, obj)
     assert set(attrs) == {"task", "object", "gripper", "T_ot", "sim"}
     assert attrs["object"]["name"] == "mug" and attrs["object"]["mesh_hash"] == obj.mesh_hash
     assert attrs["object"]["mass"] == cfg.object.mass

@@ -13,10 +13,9 @@ from mujoco import mjx
 
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.outcomes import Outcome
-from taskpose_mjx.sim import boundary as simulate
-from taskpose_mjx.sim import objects
+from taskpose_mjx.sim import objects, tasks
 from taskpose_mjx.sim.scenes import grasp as scene
-from taskpose_mjx.sim.tasks import grasp, grasp_native
+from taskpose_mjx.sim.tasks import grasp, grasp_mjx, grasp_native
 
 # Cells of every kind: success, both sides of the closing-axis boundary, a turned and a shifted
 # grasp, the 180-degree symmetric grasp, and an invalid pre-grasp.
@@ -40,9 +39,9 @@ def _cfg(**sim) -> grasp.GraspConfig:
 def _native(cfg, errors):
     obj = objects.load_object(cfg.object)
     m = scene.build_model(obj, cfg.gripper, cfg.sim)
-    params = grasp.rollout_params(cfg, m, obj.T_og, "jax")
-    poses = grasp_native.tool_poses(errors, params)
-    d, p = mujoco.MjData(m), grasp_native.numpy_params(params)
+    p = grasp_native.native_params(cfg, m, obj.T_og)
+    poses = grasp_native.tool_poses(errors, p)
+    d = mujoco.MjData(m)
     ms = [grasp_native.measure(m, d, *(a[i] for a in poses), p) for i in range(len(errors))]
     return np.array([grasp.classify(x, cfg.task, np) for x in ms]), ms
 
@@ -67,12 +66,12 @@ def test_jax_matches_native_codes_and_measures():
     np.testing.assert_array_equal(np.unique(want), [1, 2, 4])  # the cells cover three outcomes
     obj = objects.load_object(cfg.object)
     m = scene.build_model(obj, cfg.gripper, cfg.sim)
-    params = grasp.rollout_params(cfg, m, obj.T_og, "jax", len(CELLS))
+    params = grasp_mjx.device_params(grasp.rollout_params(cfg, m, obj.T_og, "jax", len(CELLS)))
     mx = mjx.put_model(m, impl="jax")
-    got = jax.jit(jax.vmap(grasp.measure, in_axes=(None, 0, None)))(
+    got = jax.jit(jax.vmap(grasp_mjx.measure, in_axes=(None, 0, None)))(
         mx, jp.asarray(CELLS, jp.float32), params
     )
-    codes = np.asarray(jax.vmap(grasp.classify, in_axes=(0, None))(got, cfg.task))
+    codes = np.asarray(jax.vmap(lambda ms: grasp.classify(ms, cfg.task, jp))(got))
     np.testing.assert_array_equal(codes, want)
     lifted = want == Outcome.SUCCESS
     rise_native = np.array([x.rise for x in ms])
@@ -83,8 +82,8 @@ def test_jax_matches_native_codes_and_measures():
 
 @pytest.mark.slow
 def test_simulate_mjx_matches_its_rollout():
-    """The public batch function pads and batches without changing the outcomes."""
-    codes = simulate.simulate(_cfg(impl="jax", batch_size=4), CELLS)
+    """`tasks.simulate` pads and batches without changing the outcomes."""
+    codes = tasks.simulate(_cfg(impl="jax", batch_size=4), CELLS)
     assert codes.dtype == np.uint8
     np.testing.assert_array_equal(codes, _native(_cfg(), CELLS)[0])
 
@@ -93,7 +92,7 @@ def test_jax_agrees_with_native_on_200_grid_cells():
     # Random default-grid cells are nearly all failures (the next test covers mixed outcomes).
     errors = _grid_cells(200)
     want = _native(_cfg(), errors)[0]
-    got = simulate.simulate(_cfg(impl="jax", batch_size=200), errors)
+    got = tasks.simulate(_cfg(impl="jax", batch_size=200), errors)
     print("rows native 1..4, columns jax 1..4\n", _confusion(want, got))
     assert np.mean(got == want) >= 0.98
 
@@ -106,7 +105,7 @@ def test_jax_agrees_with_native_near_the_grasp():
     )
     errors = grid.errors(np.random.default_rng(1).choice(grid.size, 200, replace=False))
     want = _native(_cfg(), errors)[0]
-    got = simulate.simulate(_cfg(impl="jax", batch_size=200), errors)
+    got = tasks.simulate(_cfg(impl="jax", batch_size=200), errors)
     print("rows native 1..4, columns jax 1..4\n", _confusion(want, got))
     assert len(np.unique(want)) >= 3 and np.mean(got == want) >= 0.95
 
@@ -115,7 +114,7 @@ def test_jax_agrees_with_native_near_the_grasp():
 def test_warp_on_cpu_matches_native_on_a_few_cells():
     pytest.importorskip("mujoco_warp")
     cells = CELLS[[0, 1, 5]]
-    got = simulate.simulate(_cfg(impl="warp", batch_size=3), cells)
+    got = tasks.simulate(_cfg(impl="warp", batch_size=3), cells)
     np.testing.assert_array_equal(got, _native(_cfg(), cells)[0])
 
 
@@ -126,6 +125,6 @@ def test_warp_agrees_with_native_on_200_grid_cells():
         pytest.skip("needs an NVIDIA GPU")
     errors = _grid_cells(200)
     want = _native(_cfg(), errors)[0]
-    got = simulate.simulate(_cfg(impl="warp", batch_size=200), errors)
+    got = tasks.simulate(_cfg(impl="warp", batch_size=200), errors)
     print("rows native 1..4, columns warp 1..4\n", _confusion(want, got))
     assert np.mean(got == want) >= 0.98

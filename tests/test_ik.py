@@ -13,6 +13,7 @@ from scipy.spatial.transform import Rotation
 
 from taskpose_mjx import open_acceptance
 from taskpose_mjx.outcomes import Outcome
+from taskpose_mjx.sim import tasks
 from taskpose_mjx.sim.tasks import ik
 from taskpose_mjx.sim.tasks.ik import closed_form as kinematics
 
@@ -103,7 +104,7 @@ def codes():
     errors[2, 0] = -0.4  # the base ends 0.4 m closer: its front inside the table
     errors[3, 1] = 1.5  # 1.5 m sideways, beside the table: out of reach
     errors[4, 5] = np.pi / 8  # turned about the object: still facing it, 0.65 m away
-    return ik.simulate(ik.default_config("mug"), errors)
+    return tasks.simulate(ik.default_config("mug"), errors)
 
 
 def test_zero_error_is_acceptable(codes):
@@ -208,7 +209,7 @@ def test_taskpose_sweep_task_ik_end_to_end(tmp_path):
     assert outcome.reshape(-1)[int(zero)] == Outcome.SUCCESS
     # The same cells through the simulator in-process give the same codes.
     errors = amap.grid.errors(np.arange(amap.grid.size))
-    np.testing.assert_array_equal(ik.simulate(ik.default_config("mug"), errors), outcome.ravel())
+    np.testing.assert_array_equal(tasks.simulate(ik.default_config("mug"), errors), outcome.ravel())
     assert (
         amap.attrs["T_ob"]
         == np.asarray(

@@ -61,6 +61,7 @@ class FakeSimulator:
 
     def __init__(self, cfg: FakeConfig):
         self.cfg = cfg
+        self.config = cfg
         self.batch_size = cfg.sim.batch_size
         self.steps_per_cell = 100
         self.batches = 0
@@ -92,7 +93,7 @@ class FakeSimulator:
 def sweep(store, grid=None, cfg=FakeConfig()):
     grid = tiny_grid() if grid is None else grid
     sim = FakeSimulator(cfg)
-    return run_sweep(store, grid, sim, cfg, progress=False), sim
+    return run_sweep(store, grid, sim, progress=False), sim
 
 
 def reference(grid: ErrorGrid) -> np.ndarray:
@@ -237,7 +238,7 @@ def test_robustness_mode_writes_majority_code_and_success_rate(tmp_path):
     r = RandomizeConfig(n=5, seed=1, spread=0.9, fields=("threshold",))
     configs, values = physics_draws(FakeConfig(), r)
     sims = [FakeSimulator(c) for c in configs]
-    run_sweep(tmp_path / "r.zarr", grid, sims, FakeConfig(), randomize=r, progress=False)
+    run_sweep(tmp_path / "r.zarr", grid, sims, randomize=r, progress=False)
     amap = acceptance_map.open_acceptance(tmp_path / "r.zarr")
     errors = grid.errors(np.arange(grid.size))
     codes = np.stack([fake_outcome(errors, c.threshold) for c in configs])

@@ -11,7 +11,10 @@ from matplotlib.patches import Polygon, Rectangle  # noqa: E402
 from scipy.spatial import ConvexHull  # noqa: E402
 
 from taskpose_mjx.outcomes import Outcome  # noqa: E402
-from taskpose_mjx.sim import objects  # noqa: E402
+from taskpose_mjx.sim import (
+    objects,  # noqa: E402
+    tasks,  # noqa: E402
+)
 from taskpose_mjx.sim.tasks import ik  # noqa: E402
 
 _LABELS = {
@@ -59,7 +62,7 @@ def plot_base_poses(
         How many cells got each outcome code.
     """
     errors = planar_errors() if errors is None else np.asarray(errors, float)
-    codes = ik.simulate(cfg, errors)
+    codes = tasks.simulate(cfg, errors)
     params = ik.rollout_params(cfg, ik.build_model())
     bases = np.asarray(ik.base_pose(errors, params.T_wo, params.T_ob), float)
     selected = np.asarray(ik.base_pose(np.zeros(6), params.T_wo, params.T_ob), float)

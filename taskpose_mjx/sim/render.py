@@ -17,7 +17,7 @@ from jax.typing import ArrayLike
 from taskpose_mjx.outcomes import Outcome
 from taskpose_mjx.sim import objects
 from taskpose_mjx.sim.scenes.grasp import build_model
-from taskpose_mjx.sim.tasks import grasp, grasp_native
+from taskpose_mjx.sim.tasks import grasp_native
 from taskpose_mjx.sim.tasks.grasp import GraspConfig
 
 CAMERA = "front"
@@ -58,7 +58,7 @@ def render_rollout(
     m = build_model(obj, cfg.gripper, cfg.sim, visual=True)
     m.vis.global_.offwidth = max(m.vis.global_.offwidth, width)
     m.vis.global_.offheight = max(m.vis.global_.offheight, height)
-    params = grasp_native.numpy_params(grasp.rollout_params(cfg, m, obj.T_og, "jax"))
+    params = grasp_native.native_params(cfg, m, obj.T_og)
     pos, quat, rot = (a[0] for a in grasp_native.tool_poses(error[None], params))
     last = params.back.shape[0] - 1
     frames: list[Path] = []

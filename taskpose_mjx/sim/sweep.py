@@ -4,7 +4,7 @@ Cells are enumerated chunk by chunk in the store's chunk order and sent to the s
 exactly `simulator.batch_size` errors (the last one padded, so a jitted rollout never recompiles). One
 batch is always in flight while the host prepares the next and writes the chunks the previous batch
 completed; a chunk is written, then flagged done, as soon as its last cell is known. Resuming skips
-flagged chunks. This is the offline phase's only batch boundary: the simulator's `dispatch` is where
+flagged chunks. The simulator's `dispatch` is the batch boundary (`boundary.py`): where
 `jit(vmap(rollout))` (MJX) or the process pool (native) runs.
 
 Robustness mode: given K simulators (the nominal physics and K - 1 seeded draws of friction, mass and
@@ -18,7 +18,7 @@ import math
 import os
 import time
 from collections.abc import Iterator, Mapping, Sequence
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -26,23 +26,11 @@ from tqdm import tqdm
 from taskpose_mjx.core import acceptance_map
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.outcomes import SUCCEEDED, Outcome
+from taskpose_mjx.sim.boundary import Simulator, pad
 
 # Settings (of `sim`) that change how fast a sweep runs, never which outcome a cell gets; a store
 # may be resumed with different values of these.
 EXECUTION_KEYS = frozenset({"batch_size", "workers"})
-
-
-class Simulator(Protocol):
-    """What the runner needs of a simulator (see docs/architecture.md)."""
-
-    batch_size: int
-    steps_per_cell: int
-
-    def dispatch(self, errors: np.ndarray) -> Any: ...  # returns a thunk giving uint8 codes
-
-    def metadata(self) -> dict: ...
-
-    def close(self) -> None: ...
 
 
 @dataclasses.dataclass(frozen=True)
@@ -225,20 +213,10 @@ def _batches(
         yield _Batch(np.concatenate(flat), segments)
 
 
-def _padded_errors(grid: ErrorGrid, flat: np.ndarray, batch_size: int) -> np.ndarray:
-    errors = grid.errors(flat)
-    if len(errors) < batch_size:
-        # Repeat a real cell rather than zeros of no meaning; the padded results are dropped.
-        pad = np.broadcast_to(errors[:1], (batch_size - len(errors), 6))
-        errors = np.concatenate([errors, pad])
-    return np.ascontiguousarray(errors, dtype=np.float64)
-
-
 def run_sweep(
     store: str | os.PathLike,
     grid: ErrorGrid,
     simulator: Simulator | Sequence[Simulator],
-    task_config: Any,
     *,
     randomize: RandomizeConfig | None = None,
     progress: bool = True,
@@ -248,9 +226,9 @@ def run_sweep(
     Args:
       store: the store directory; created, or resumed when its config hash matches.
       grid: the error grid.
-      simulator: the batch simulator (`make_simulator(cfg)` of a task module), or one per physics
-        draw of `physics_draws` (nominal first) in robustness mode; not closed here.
-      task_config: the nominal task config; hashed without execution settings.
+      simulator: the batch simulator (`make_simulator(cfg)` of a task), or one per physics draw of
+        `physics_draws` (nominal first) in robustness mode; not closed here. The store's hash
+        covers the (first) simulator's `config` without execution settings.
       randomize: the physics draws the simulators were built from (robustness mode).
       progress: whether to show a tqdm bar (cells done, cells/s, env-steps/s) on stderr.
 
@@ -270,6 +248,7 @@ def run_sweep(
     batch_size = int(sims[0].batch_size)
     if any(int(s.batch_size) != batch_size for s in sims):
         raise ValueError(f"simulators disagree on the batch size: {[s.batch_size for s in sims]}")
+    task_config = sims[0].config
     metadata = dict(sims[0].metadata())
     if draws > 1:
         metadata["randomize"] = {
@@ -332,7 +311,7 @@ def run_sweep(
     in_flight: collections.deque = collections.deque()
     try:
         for batch in _batches(amap, todo, batch_size):
-            errors = _padded_errors(grid, batch.flat, batch_size)
+            errors = pad(grid.errors(batch.flat), batch_size)
             in_flight.append((batch, [sim.dispatch(errors) for sim in sims]))
             if len(in_flight) > 1:
                 collect(*in_flight.popleft())

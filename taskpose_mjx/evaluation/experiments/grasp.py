@@ -30,8 +30,7 @@ from taskpose_mjx.core.acceptance_map import open_acceptance
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.evaluation import policies, trials
 from taskpose_mjx.outcomes import SUCCEEDED, Outcome
-from taskpose_mjx.sim import boundary as simulate
-from taskpose_mjx.sim import objects
+from taskpose_mjx.sim import boundary, objects
 from taskpose_mjx.sim.scenes.grasp import SimConfig
 from taskpose_mjx.sim.sweep import run_sweep
 from taskpose_mjx.sim.tasks import grasp
@@ -201,31 +200,12 @@ def config_from_dict(d: Mapping[str, Any]) -> ExperimentConfig:
     Raises:
       ValueError: on an unknown key (named in the message) or a bad value.
     """
-    base = default_config()
-    known = {f.name for f in dataclasses.fields(ExperimentConfig)}
-    unknown = sorted(set(d) - known)
-    if unknown:
-        raise ValueError(f"unknown experiment config keys: {unknown}")
-    values: dict[str, Any] = {}
-    for key, value in d.items():
-        if key in ("trial", "policy", "sim"):
-            values[key] = from_dict(type(getattr(base, key)), value, key)
-        elif key == "grid":
-            values[key] = _grid(value)
-        elif key == "objects":
-            values[key] = tuple(str(o) for o in value)
-        elif key == "occlusions":
-            values[key] = tuple((float(level), int(n)) for level, n in value)
-        else:
-            values[key] = type(getattr(base, key))(value)
-    return dataclasses.replace(base, **values)
+    return from_dict(ExperimentConfig, d, "experiment")
 
 
-def _grid(d: Mapping[str, Any]) -> ErrorGrid:
-    keys = ("t_limits", "t_step", "r_limits", "r_step")
-    if set(d) != set(keys):
-        raise ValueError(f"grid needs exactly the keys {list(keys)}, got {sorted(d)}")
-    return ErrorGrid(tuple(d["t_limits"]), d["t_step"], tuple(d["r_limits"]), d["r_step"])
+def report(results: Results) -> str:
+    """What `taskpose-evaluate` prints: the markdown tables of `markdown_table`."""
+    return markdown_table(results)
 
 
 def trial_seed(seed: int, object_name: str, k: int) -> tuple[int, int, int]:
@@ -259,11 +239,11 @@ def run(config: ExperimentConfig) -> Results:
     sweeps: dict[str, str] = {}
     for name in config.objects:
         cfg = dataclasses.replace(grasp.default_config(name), sim=config.sim)
-        simulator = simulate.make_simulator(cfg)
+        simulator = grasp.make_simulator(cfg)
         try:
             t0 = time.perf_counter()
             store = Path(config.maps_dir) / f"{name}.zarr"
-            summary = run_sweep(store, config.grid, simulator, cfg, progress=config.progress)
+            summary = run_sweep(store, config.grid, simulator, progress=config.progress)
             sweeps[name] = summary.line()
             timings[f"sweep/{name}"] = time.perf_counter() - t0
             t0 = time.perf_counter()
@@ -325,10 +305,7 @@ def _execute(pending: list[dict], simulator: Any) -> list[TrialRecord]:
     codes: list[int] = []
     if executed:
         errors = np.array([p["true_error"] for p in executed])
-        batch = simulator.batch_size
-        padded = np.concatenate([errors, np.repeat(errors[:1], -len(errors) % batch, axis=0)])
-        thunks = [simulator.dispatch(padded[i : i + batch]) for i in range(0, len(padded), batch)]
-        codes = np.concatenate([t() for t in thunks])[: len(errors)].tolist()
+        codes = boundary.run_batches(simulator, errors).tolist()
     by_id = {id(p): c for p, c in zip(executed, codes, strict=True)}
     return [TrialRecord(code=int(by_id.get(id(p), 0)), **p) for p in pending]
 

@@ -15,18 +15,21 @@ success (2) counts as a success, failure (1) and invalid (4) as failures.
 
 `run(config)` sweeps (or resumes) each object's IK acceptance map on `config.grid`, runs the trials
 and writes `results/table_ik.csv` (the grasp table's columns), `table_ik.md` (next to the paper's
-numbers) and `trials_ik.csv`. Run it as `python -m taskpose_mjx.evaluation.experiments.ik`.
+numbers) and `trials_ik.csv`; `taskpose-evaluate task=ik` runs it (`conf/experiment/ik.yaml`).
 """
 
 import csv
 import dataclasses
 import math
 import time
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from taskpose_mjx.config import from_dict
 from taskpose_mjx.core.acceptance_map import open_acceptance
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.evaluation import policies, trials
@@ -38,7 +41,7 @@ from taskpose_mjx.evaluation.experiments.grasp import (
     TrialRecord,
 )
 from taskpose_mjx.outcomes import Outcome
-from taskpose_mjx.sim import objects
+from taskpose_mjx.sim import boundary, objects
 from taskpose_mjx.sim.sweep import run_sweep
 from taskpose_mjx.sim.tasks import ik
 
@@ -192,7 +195,7 @@ def run(config: IkExperimentConfig) -> tuple[list[Row], list[TrialRecord], dict[
         sim = ik.make_simulator(cfg)
         t0 = time.perf_counter()
         store = Path(config.maps_dir) / f"{name}.zarr"
-        run_sweep(store, config.grid, sim, cfg, progress=config.progress)
+        run_sweep(store, config.grid, sim, progress=config.progress)
         timings[f"sweep/{name}"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         acceptance = open_acceptance(store).acceptance()
@@ -231,15 +234,12 @@ def _decide(trial, method, policy, acceptance, config, ids) -> dict:
     )
 
 
-def _execute(pending: list[dict], sim: ik.IkSimulator) -> list[TrialRecord]:
+def _execute(pending: list[dict], sim: boundary.Simulator) -> list[TrialRecord]:
     executed = [p for p in pending if p["view"]]
     codes: list[int] = []
     if executed:
         errors = np.array([p["true_error"] for p in executed])
-        batch = sim.batch_size
-        padded = np.concatenate([errors, np.repeat(errors[:1], -len(errors) % batch, axis=0)])
-        thunks = [sim.dispatch(padded[i : i + batch]) for i in range(0, len(padded), batch)]
-        codes = np.concatenate([t() for t in thunks])[: len(errors)].tolist()
+        codes = boundary.run_batches(sim, errors).tolist()
     by_id = {id(p): c for p, c in zip(executed, codes, strict=True)}
     return [TrialRecord(code=int(by_id.get(id(p), 0)), **p) for p in pending]
 
@@ -272,6 +272,11 @@ def write_results(rows: list[Row], records: list[TrialRecord], out_dir: str | Pa
             scores = " ".join(f"{s:.3g}" for s in r.scores)
             error = " ".join(f"{e:.3g}" for e in r.true_error)
             writer.writerow([r.method, r.object, r.trial, r.view, r.code, scores, error])
+    (out / "table_ik.md").write_text(markdown_table(rows))
+
+
+def markdown_table(rows: list[Row]) -> str:
+    """The totals per method next to the paper's numbers."""
     lines = [
         "| Method | Successes | Failures | Abandoned | Avg frames | Paper S | Paper F |",
         "|---|---:|---:|---:|---:|---:|---:|",
@@ -284,10 +289,23 @@ def write_results(rows: list[Row], records: list[TrialRecord], out_dir: str | Pa
             f"{t.avg_views:.2f} | {s} | {f} |"
         )
     note = "\nOf 50 trials per method (5 objects x 10). Paper: the seed paper's IK experiment.\n"
-    (out / "table_ik.md").write_text("\n".join(lines) + "\n" + note)
+    return "\n".join(lines) + "\n" + note
 
 
-if __name__ == "__main__":
-    rows, _, timings = run(IkExperimentConfig())
-    print(Path(IkExperimentConfig().results_dir, "table_ik.md").read_text())
-    print({k: round(v, 1) for k, v in timings.items()})
+def default_config() -> IkExperimentConfig:
+    """The IK experiment of the seed paper's second task: 5 objects x 10 approaches."""
+    return IkExperimentConfig()
+
+
+def config_from_dict(d: Mapping[str, Any]) -> IkExperimentConfig:
+    """Builds an `IkExperimentConfig` from plain mappings (e.g. a resolved Hydra config).
+
+    Raises:
+      ValueError: on an unknown key (named in the message) or a bad value.
+    """
+    return from_dict(IkExperimentConfig, d, "experiment")
+
+
+def report(results: tuple[list[Row], list[TrialRecord], dict[str, float]]) -> str:
+    """What `taskpose-evaluate task=ik` prints: the table of `markdown_table`."""
+    return markdown_table(results[0])

@@ -1,11 +1,16 @@
-"""The top-down grasp task: configs, the phase schedule, the pure MJX rollout and its outcome codes.
+"""The top-down grasp task: configs, the phase schedule, the outcome rules and the task's simulators.
 
 One environment per error cell `eps`: the tool is placed at `inv(pose_from_error(eps)) @ T_og` in the
 object frame (the object resting at the origin, where `scene.settle` finds it at rest), starts
 `pregrasp_offset` back along its approach axis (tool -z), approaches, closes, lifts and holds. The
-wrist target and finger targets at step k are a function of k alone (`schedule`), shared with the
-native implementation in `grasp_native.py`, and so is the classification (`classify`), which takes
-the array module as an argument so that both backends run the same lines.
+wrist target and finger targets at step k are a function of k alone (`schedule`), shared by the
+two implementations of the protocol, and so is the classification (`classify`), which takes the
+array module as an argument so that both run the same lines:
+
+- `grasp_mjx.py`: the pure MJX rollout, vmapped (`impl` jax or warp);
+- `grasp_native.py`: native MuJoCo (C, float64) over a process pool, the reference physics.
+
+This module imports no JAX: the native pool's workers import it.
 """
 
 import dataclasses
@@ -14,17 +19,12 @@ from dataclasses import dataclass
 from types import ModuleType
 from typing import Any, NamedTuple
 
-import jax
-import jax.numpy as jp
 import mujoco
 import numpy as np
-from jax.typing import ArrayLike
-from mujoco import mjx
 
 from taskpose_mjx.config import check_task_sections, from_dict
-from taskpose_mjx.core import se3
 from taskpose_mjx.outcomes import Outcome
-from taskpose_mjx.sim import grippers, objects
+from taskpose_mjx.sim import grippers, objects, tasks
 from taskpose_mjx.sim.scenes.grasp import (
     GripperConfig,
     SceneIndex,
@@ -113,19 +113,22 @@ class Schedule:
         return len(self.back)
 
 
-@jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class RolloutParams:
-    """What the rollout needs besides the model and the error; built once by `rollout_params`."""
+    """What the rollout needs besides the model and the error; built once by `rollout_params`.
 
-    T_og: jax.Array  # (4, 4) grasp pose in the object frame
-    q_og: jax.Array  # (4,) its rotation as a quaternion (w, x, y, z)
-    back: jax.Array  # (steps,)
-    lift: jax.Array  # (steps,)
-    grip: jax.Array  # (steps,)
-    corners: jax.Array  # (n, 3) gripper collision box corners, tool frame, open
-    object_qpos: jax.Array  # (7,) the object's resting free-joint coordinates (`scene.settle`)
-    T_wo: jax.Array  # (4, 4) the same resting pose: the object frame in the world
+    The arrays are float64 numpy here; `grasp_mjx` registers the class as a JAX pytree (arrays
+    traced, the rest static) and moves them to the device as float32.
+    """
+
+    T_og: np.ndarray  # (4, 4) grasp pose in the object frame
+    q_og: np.ndarray  # (4,) its rotation as a quaternion (w, x, y, z)
+    back: np.ndarray  # (steps,)
+    lift: np.ndarray  # (steps,)
+    grip: np.ndarray  # (steps,)
+    corners: np.ndarray  # (n, 3) gripper collision box corners, tool frame, open
+    object_qpos: np.ndarray  # (7,) the object's resting free-joint coordinates (`scene.settle`)
+    T_wo: np.ndarray  # (4, 4) the same resting pose: the object frame in the world
     model: mujoco.MjModel = dataclasses.field(metadata={"static": True})  # warp makes data from it
     index: SceneIndex = dataclasses.field(metadata={"static": True})
     task: TaskConfig = dataclasses.field(metadata={"static": True})
@@ -212,7 +215,7 @@ def rollout_params(
         batch_size: environments per call, for warp's contact allocation across all worlds.
 
     Returns:
-        The params pytree (arrays traced, the rest static).
+        The params, float64 numpy arrays.
     """
     # A closed target past the end of travel by force/kp saturates the grip force on any object,
     # however thin its wall (the joint limit stops the fingers, not the servo).
@@ -226,16 +229,15 @@ def rollout_params(
     r_wo = np.zeros(9)
     mujoco.mju_quat2Mat(r_wo, rest[3:])
     t_wo[:3, :3], t_wo[:3, 3] = r_wo.reshape(3, 3), rest[:3]
-    f32 = np.float32
     return RolloutParams(
-        T_og=jp.asarray(T_og, f32),
-        q_og=jp.asarray(q_og, f32),
-        back=jp.asarray(sched.back, f32),
-        lift=jp.asarray(sched.lift, f32),
-        grip=jp.asarray(sched.grip, f32),
-        corners=jp.asarray(gripper_corners(m, idx), f32),
-        object_qpos=jp.asarray(rest, f32),
-        T_wo=jp.asarray(t_wo, f32),
+        T_og=np.asarray(T_og, np.float64),
+        q_og=q_og,
+        back=sched.back,
+        lift=sched.lift,
+        grip=sched.grip,
+        corners=gripper_corners(m, idx),
+        object_qpos=rest,
+        T_wo=t_wo,
         model=m,
         index=idx,
         task=cfg.task,
@@ -246,56 +248,12 @@ def rollout_params(
     )
 
 
-def tool_pose(error: ArrayLike, params: RolloutParams) -> tuple[jax.Array, ...]:
-    """The perturbed grasp pose in the world, `T_wo @ inv(pose_from_error(error)) @ T_og`.
-
-    Batched over the error's leading axes.
-
-    Returns:
-        Position (..., 3), quaternion (..., 4) (w, x, y, z) and rotation (..., 3, 3).
-    """
-    error = jp.asarray(error)
-    T = se3.compose(params.T_wo, se3.compose(se3.inverse(se3.pose_from_error(error)), params.T_og))
-    # inv(E) rotates by R_E^T, so its quaternion is the conjugate of R_E's.
-    q_e = _quat_conj(_quat_from_euler(error[..., 3:]))
-    quat = _quat_mul(jp.asarray(params.object_qpos[3:]), _quat_mul(q_e, jp.asarray(params.q_og)))
-    return T[..., :3, 3], quat, T[..., :3, :3]
-
-
-def _quat_from_euler(e: jax.Array) -> jax.Array:
-    """Quaternion of extrinsic 'xyz' Euler angles: q = qz * qy * qx."""
-    h = e / 2.0
-    zero = jp.zeros_like(h[..., 0])
-    qx = jp.stack([jp.cos(h[..., 0]), jp.sin(h[..., 0]), zero, zero], axis=-1)
-    qy = jp.stack([jp.cos(h[..., 1]), zero, jp.sin(h[..., 1]), zero], axis=-1)
-    qz = jp.stack([jp.cos(h[..., 2]), zero, zero, jp.sin(h[..., 2])], axis=-1)
-    return _quat_mul(qz, _quat_mul(qy, qx))
-
-
-def _quat_conj(q: jax.Array) -> jax.Array:
-    return q * jp.array([1.0, -1.0, -1.0, -1.0], q.dtype)
-
-
-def _quat_mul(a: jax.Array, b: jax.Array) -> jax.Array:
-    aw, ax, ay, az = (a[..., i] for i in range(4))
-    bw, bx, by, bz = (b[..., i] for i in range(4))
-    return jp.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
-
-
-def wrist_target(pos, rot, back, lift, xp: ModuleType = jp):
+def wrist_target(pos, rot, back, lift, xp: ModuleType = np):
     """Wrist target position: `back` behind the grasp pose along tool z, raised by `lift`."""
     return pos - rot[..., :, 2] * back + xp.asarray([0.0, 0.0, 1.0], dtype=pos.dtype) * lift
 
 
-def pregrasp_in_table(pos, rot, corners, offset: float, xp: ModuleType = jp):
+def pregrasp_in_table(pos, rot, corners, offset: float, xp: ModuleType = np):
     """Whether the open gripper at the pre-grasp pose reaches below the table plane z = 0."""
     start = wrist_target(pos, rot, offset, 0.0, xp)
     return xp.min(start[2] + corners @ rot[2, :]) < 0.0
@@ -329,7 +287,7 @@ class Measures(NamedTuple):
     slip_cos: Any
 
 
-def classify(ms: Measures, task: TaskConfig, xp: ModuleType = jp):
+def classify(ms: Measures, task: TaskConfig, xp: ModuleType = np):
     """The outcome code of a rollout's measures (the same lines for MJX and native).
 
     Args:
@@ -353,7 +311,7 @@ def classify(ms: Measures, task: TaskConfig, xp: ModuleType = jp):
     return xp.where(invalid, Outcome.INVALID, code).astype(xp.uint8)
 
 
-def slip(rel_closed, rel_end, xp: ModuleType = jp):
+def slip(rel_closed, rel_end, xp: ModuleType = np):
     """How far the object moved in the hand between two of its poses in the tool frame.
 
     Returns:
@@ -367,79 +325,39 @@ def slip(rel_closed, rel_end, xp: ModuleType = jp):
     return moved, xp.clip((xp.sum(rc * re) - 1.0) / 2.0, -1.0, 1.0)
 
 
-def rollout(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> jax.Array:
-    """Simulates one grasp and returns its outcome code (uint8 scalar).
+def metadata(cfg: GraspConfig, obj: objects.ObjectModel) -> dict:
+    """JSON-safe store attributes of a grasp map: task, object, gripper, `T_ot`, sim."""
+    return tasks.store_metadata(cfg, obj.mesh_hash, obj.T_og)
 
-    Pure and unbatched: `simulate.py` wraps it in `jax.jit(jax.vmap(...))`.
+
+def make_simulator(cfg: GraspConfig, obj: objects.ObjectModel | None = None):
+    """The batch simulator of `cfg.sim.backend`: MJX (`grasp_mjx`) or native (`grasp_native`).
 
     Args:
-        mx: the scene on the device (`mjx.put_model(m, impl=params.impl)`).
-        error: (6,) error (tx, ty, tz, rx, ry, rz).
-        params: `rollout_params(...)` of the same scene.
+        cfg: the grasp config.
+        obj: the loaded object; by default `objects.load_object(cfg.object)`.
     """
-    return classify(measure(mx, error, params), params.task)
+    obj = obj if obj is not None else objects.load_object(cfg.object)
+    if cfg.sim.backend == "mjx":
+        from taskpose_mjx.sim.tasks import grasp_mjx as backend
+    else:
+        from taskpose_mjx.sim.tasks import grasp_native as backend
+    return backend.make_simulator(cfg, obj)
 
 
-def measure(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> Measures:
-    """Simulates one grasp and returns the measures its outcome is decided from.
+def render(cfg: GraspConfig, error, out_dir, width: int, height: int):
+    """PNG frames of one cell's native rollout (`taskpose-render`); see `render.render_rollout`."""
+    from taskpose_mjx.sim.render import render_rollout
 
-    The data is made inside, as impl=warp requires under vmap. Arguments as for `rollout`.
-    """
-    idx = params.index
-    m = params.model
-    dx = mjx.make_data(m, impl=params.impl, naconmax=params.naconmax, njmax=params.njmax)
-    pos, quat, rot = tool_pose(error, params)
-    pos, quat, rot = pos.astype(jp.float32), quat.astype(jp.float32), rot.astype(jp.float32)
-    start = wrist_target(pos, rot, params.task.pregrasp_offset, 0.0)
-    h, o = idx.hand_qpos, idx.object_qpos
-    qpos = dx.qpos.at[h : h + 3].set(start).at[h + 3 : h + 7].set(quat)
-    dx = dx.replace(
-        qpos=qpos.at[o : o + 7].set(params.object_qpos),
-        mocap_pos=dx.mocap_pos.at[idx.wrist_mocap].set(start),
-        mocap_quat=dx.mocap_quat.at[idx.wrist_mocap].set(quat),
-    )
-    fingers = jp.asarray(idx.finger_actuators)
-
-    def pose_in_tool(dx):
-        return object_in_tool(
-            dx.site_xpos[idx.tcp_site],
-            dx.site_xmat[idx.tcp_site].reshape(3, 3),
-            dx.xpos[idx.object_body],
-            dx.xmat[idx.object_body].reshape(3, 3),
-        )
-
-    def step(carry, x):
-        dx, rel = carry
-        back, lift, grip, k = x
-        dx = dx.replace(
-            mocap_pos=dx.mocap_pos.at[idx.wrist_mocap].set(wrist_target(pos, rot, back, lift)),
-            ctrl=dx.ctrl.at[fingers].set(grip),
-        )
-        dx = mjx.step(mx, dx)
-        rel = jax.tree.map(
-            lambda new, old: jp.where(k == params.closed_step, new, old), pose_in_tool(dx), rel
-        )
-        return (dx, rel), None
-
-    rel0 = (jp.zeros(3, jp.float32), jp.eye(3, dtype=jp.float32))
-    steps = jp.arange(params.back.shape[0])
-    (dx, rel_closed), _ = jax.lax.scan(
-        step, (dx, rel0), (params.back, params.lift, params.grip, steps)
-    )
-    slip_t, slip_cos = slip(rel_closed, pose_in_tool(dx))
-    return Measures(
-        in_table=pregrasp_in_table(pos, rot, params.corners, params.task.pregrasp_offset),
-        finite=jp.all(jp.isfinite(jp.concatenate([dx.qpos, dx.qvel]))),
-        speed=jp.max(jp.abs(dx.qvel)),
-        rise=dx.xpos[idx.object_body, 2] - params.object_qpos[2],
-        touch=dx.sensordata[jp.asarray(idx.pad_sensors)],
-        slip_t=slip_t,
-        slip_cos=slip_cos,
-    )
+    return render_rollout(cfg, error, out_dir, width=width, height=height)
 
 
-def make_simulator(cfg: GraspConfig):
-    """The batch simulator of `cfg.sim.backend` (`mjx` or `native`); see `simulate.py`."""
-    from taskpose_mjx.sim import boundary as simulate  # it imports this module for the rollout
-
-    return simulate.make_simulator(cfg)
+TASK = tasks.Task(
+    name="grasp",
+    config_type=GraspConfig,
+    default_config=default_config,
+    config_from_dict=config_from_dict,
+    make_simulator=make_simulator,
+    experiment="taskpose_mjx.evaluation.experiments.grasp",
+    render=render,
+)

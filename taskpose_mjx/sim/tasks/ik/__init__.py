@@ -17,14 +17,13 @@ Kinematics are the compiled asset's own chain (`forward`: the bodies' fixed offs
 loop over `mjx.kinematics` had not finished compiling after ten minutes on the shared 2-core CPU,
 this one compiles in about 15 s. The Jacobian is the geometric one from the joints' world axes and
 anchors. Link capsules are checked analytically against the table and base boxes (points along each
-capsule's axis against the box distance). `rollout` is pure and unbatched; `IkSimulator.dispatch`
-is the batch boundary, `jax.jit(jax.vmap(rollout))`.
+capsule's axis against the box distance). `rollout` is pure and unbatched; `make_simulator` wraps
+it in the batch boundary (`boundary.VmapSimulator`, `jax.jit(jax.vmap(rollout))`).
 """
 
 import dataclasses
 import importlib.resources
-import json
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -37,7 +36,7 @@ from jax.typing import ArrayLike
 from taskpose_mjx.config import check_task_sections, from_dict
 from taskpose_mjx.core import se3
 from taskpose_mjx.outcomes import Outcome
-from taskpose_mjx.sim import objects
+from taskpose_mjx.sim import boundary, objects, tasks
 from taskpose_mjx.sim.scenes import grasp as grasp_scene
 
 ASSET = "ur5e_base.xml"
@@ -539,14 +538,14 @@ def reached(q, pos_err, rot_err, collides, params: IkParams) -> jax.Array:
     return (pos_err <= task.pos_tol) & (rot_err <= task.rot_tol) & inside & ~collides
 
 
-def rollout(error: jax.Array, params: IkParams) -> jax.Array:
+def rollout(params: IkParams, error: jax.Array) -> jax.Array:
     """The outcome code (uint8 scalar) of one error cell.
 
-    Pure and unbatched: `IkSimulator` wraps it in `jax.jit(jax.vmap(...))`.
+    Pure and unbatched: `make_simulator` wraps it in `jax.jit(jax.vmap(...))`.
 
     Args:
-        error: (6,) error (tx, ty, tz, rx, ry, rz).
         params: `rollout_params(...)` of the same asset.
+        error: (6,) error (tx, ty, tz, rx, ry, rz).
     """
     base = base_pose(error, params.T_wo, params.T_ob)
     ok = reached(*solve(base, params.target_pos, params.target_rot, params), params)
@@ -555,84 +554,45 @@ def rollout(error: jax.Array, params: IkParams) -> jax.Array:
 
 
 def metadata(cfg: IkConfig, m: mujoco.MjModel, params: IkParams) -> dict:
-    """JSON-safe store attributes: task, object, gripper, `T_ot` (the grasp), `T_ob`, sim, robot."""
+    """JSON-safe store attributes: task, object, gripper, `T_ot` (the grasp), sim, `T_ob`, robot."""
     _, _, mesh_hash = objects.load_mesh(cfg.object)
-    idx = params.index
-    attrs = {
-        "task": dataclasses.asdict(cfg.task),
-        "object": {
-            "name": cfg.object.name,
-            "mesh_hash": mesh_hash,
-            "mass": float(cfg.object.mass),
-            "friction": float(cfg.object.friction),
-            "config": dataclasses.asdict(cfg.object),
-        },
-        "gripper": dataclasses.asdict(cfg.gripper),
-        "T_ot": cfg.object.grasp.matrix().tolist(),
-        "T_ob": np.asarray(params.T_ob, float).tolist(),
-        "T_wo": np.asarray(params.T_wo, float).tolist(),
-        "sim": dataclasses.asdict(cfg.sim),
-        "robot": {
+    return tasks.store_metadata(
+        cfg,
+        mesh_hash,
+        cfg.object.grasp.matrix(),
+        T_ob=np.asarray(params.T_ob, float).tolist(),
+        T_wo=np.asarray(params.T_wo, float).tolist(),
+        robot={
             "asset": ASSET,
             "joints": list(ARM_JOINTS),
-            "joint_limits": m.jnt_range[list(idx.arm_joints)].tolist(),
+            "joint_limits": m.jnt_range[list(params.index.arm_joints)].tolist(),
             "steps_per_cell": "DLS iterations x restarts",
         },
-    }
-    return json.loads(json.dumps(attrs))
+    )
 
 
-class IkSimulator:
-    """`jax.jit(jax.vmap(rollout))` over fixed batches on the default device (the `Simulator` protocol).
+def make_simulator(cfg: IkConfig) -> boundary.VmapSimulator:
+    """`jax.jit(jax.vmap(rollout))` over batches of `cfg.sim.batch_size` on the default device.
 
     `steps_per_cell` counts DLS iterations times restarts (each a forward-kinematics pass).
     """
-
-    def __init__(self, cfg: IkConfig):
-        m = build_model()
-        self.batch_size = int(cfg.sim.batch_size)
-        self.steps_per_cell = cfg.task.iterations * cfg.task.restarts
-        self._params = rollout_params(cfg, m)
-        self._rollout = jax.jit(jax.vmap(rollout, in_axes=(0, None)))
-        self._metadata = metadata(cfg, m, self._params)
-
-    def dispatch(self, errors: np.ndarray) -> Callable[[], np.ndarray]:
-        """Starts (batch_size, 6) errors; the returned thunk blocks and gives uint8 codes.
-
-        Raises:
-            ValueError: if `errors` is not (batch_size, 6).
-        """
-        errors = np.asarray(errors)
-        if errors.shape != (self.batch_size, 6):
-            raise ValueError(f"errors must have shape ({self.batch_size}, 6), got {errors.shape}")
-        codes = self._rollout(jp.asarray(errors, jp.float32), self._params)
-        return lambda: np.asarray(codes, np.uint8)
-
-    def metadata(self) -> dict:
-        return self._metadata
-
-    def close(self) -> None:
-        pass
-
-
-def make_simulator(cfg: IkConfig) -> IkSimulator:
-    """The batch simulator of the IK task."""
-    return IkSimulator(cfg)
-
-
-def simulate(cfg: IkConfig, errors: ArrayLike) -> np.ndarray:
-    """Outcome codes (n,) uint8 of errors (n, 6), in batches of at most `cfg.sim.batch_size`.
-
-    Raises:
-        ValueError: if `errors` is not (n, 6) with n > 0.
-    """
-    errors = np.asarray(errors, np.float64)
-    if errors.ndim != 2 or errors.shape[1] != 6 or len(errors) == 0:
-        raise ValueError(f"errors must have shape (n, 6) with n > 0, got {errors.shape}")
-    batch = min(len(errors), cfg.sim.batch_size)
-    sim = make_simulator(
-        dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, batch_size=batch))
+    m = build_model()
+    params = rollout_params(cfg, m)
+    return boundary.VmapSimulator(
+        rollout,
+        params,
+        batch_size=cfg.sim.batch_size,
+        steps_per_cell=cfg.task.iterations * cfg.task.restarts,
+        config=cfg,
+        metadata=metadata(cfg, m, params),
     )
-    padded = np.concatenate([errors, np.zeros((-len(errors) % batch, 6))])
-    thunks = [sim.dispatch(padded[i : i + batch]) for i in range(0, len(padded), batch)]
-    return np.concatenate([t() for t in thunks])[: len(errors)]
+
+
+TASK = tasks.Task(
+    name="ik",
+    config_type=IkConfig,
+    default_config=default_config,
+    config_from_dict=config_from_dict,
+    make_simulator=make_simulator,
+    experiment="taskpose_mjx.evaluation.experiments.ik",
+)

@@ -1,0 +1,167 @@
+"""The grasp protocol in MJX: the pure, unbatched rollout of one cell, and its vmapped simulator.
+
+`rollout(mx, error, params)` simulates one grasp on the device; `make_simulator` wraps it in the
+batch boundary (`boundary.VmapSimulator`, `jax.jit(jax.vmap(...))`). The schedule, the tool pose's
+definition and the classification are the task's (`grasp.py`), shared with native MuJoCo.
+"""
+
+import jax
+import jax.numpy as jp
+from jax.typing import ArrayLike
+from mujoco import mjx
+
+from taskpose_mjx.core import se3
+from taskpose_mjx.sim import boundary, objects
+from taskpose_mjx.sim.scenes.grasp import build_model
+from taskpose_mjx.sim.tasks import grasp
+from taskpose_mjx.sim.tasks.grasp import GraspConfig, Measures, RolloutParams
+
+# Arrays traced, the fields marked static (model, index, task, ...) hashed into the compilation.
+jax.tree_util.register_dataclass(RolloutParams)
+
+
+def device_params(params: RolloutParams) -> RolloutParams:
+    """The params with float32 device arrays, as the rollout traces them."""
+    return jax.tree.map(lambda x: jp.asarray(x, jp.float32), params)
+
+
+def tool_pose(error: ArrayLike, params: RolloutParams) -> tuple[jax.Array, ...]:
+    """The perturbed grasp pose in the world, `T_wo @ inv(pose_from_error(error)) @ T_og`.
+
+    Batched over the error's leading axes.
+
+    Returns:
+        Position (..., 3), quaternion (..., 4) (w, x, y, z) and rotation (..., 3, 3).
+    """
+    error = jp.asarray(error)
+    T = se3.compose(params.T_wo, se3.compose(se3.inverse(se3.pose_from_error(error)), params.T_og))
+    # inv(E) rotates by R_E^T, so its quaternion is the conjugate of R_E's.
+    q_e = _quat_conj(_quat_from_euler(error[..., 3:]))
+    quat = _quat_mul(jp.asarray(params.object_qpos[3:]), _quat_mul(q_e, jp.asarray(params.q_og)))
+    return T[..., :3, 3], quat, T[..., :3, :3]
+
+
+def _quat_from_euler(e: jax.Array) -> jax.Array:
+    """Quaternion of extrinsic 'xyz' Euler angles: q = qz * qy * qx."""
+    h = e / 2.0
+    zero = jp.zeros_like(h[..., 0])
+    qx = jp.stack([jp.cos(h[..., 0]), jp.sin(h[..., 0]), zero, zero], axis=-1)
+    qy = jp.stack([jp.cos(h[..., 1]), zero, jp.sin(h[..., 1]), zero], axis=-1)
+    qz = jp.stack([jp.cos(h[..., 2]), zero, zero, jp.sin(h[..., 2])], axis=-1)
+    return _quat_mul(qz, _quat_mul(qy, qx))
+
+
+def _quat_conj(q: jax.Array) -> jax.Array:
+    return q * jp.array([1.0, -1.0, -1.0, -1.0], q.dtype)
+
+
+def _quat_mul(a: jax.Array, b: jax.Array) -> jax.Array:
+    aw, ax, ay, az = (a[..., i] for i in range(4))
+    bw, bx, by, bz = (b[..., i] for i in range(4))
+    return jp.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def rollout(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> jax.Array:
+    """Simulates one grasp and returns its outcome code (uint8 scalar).
+
+    Pure and unbatched: `make_simulator` wraps it in `jax.jit(jax.vmap(...))`.
+
+    Args:
+        mx: the scene on the device (`mjx.put_model(m, impl=params.impl)`).
+        error: (6,) error (tx, ty, tz, rx, ry, rz).
+        params: `rollout_params(...)` of the same scene.
+    """
+    return grasp.classify(measure(mx, error, params), params.task, jp)
+
+
+def measure(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> Measures:
+    """Simulates one grasp and returns the measures its outcome is decided from.
+
+    The data is made inside, as impl=warp requires under vmap. Arguments as for `rollout`.
+    """
+    idx = params.index
+    m = params.model
+    dx = mjx.make_data(m, impl=params.impl, naconmax=params.naconmax, njmax=params.njmax)
+    pos, quat, rot = tool_pose(error, params)
+    pos, quat, rot = pos.astype(jp.float32), quat.astype(jp.float32), rot.astype(jp.float32)
+    start = grasp.wrist_target(pos, rot, params.task.pregrasp_offset, 0.0, jp)
+    h, o = idx.hand_qpos, idx.object_qpos
+    qpos = dx.qpos.at[h : h + 3].set(start).at[h + 3 : h + 7].set(quat)
+    dx = dx.replace(
+        qpos=qpos.at[o : o + 7].set(params.object_qpos),
+        mocap_pos=dx.mocap_pos.at[idx.wrist_mocap].set(start),
+        mocap_quat=dx.mocap_quat.at[idx.wrist_mocap].set(quat),
+    )
+    fingers = jp.asarray(idx.finger_actuators)
+
+    def pose_in_tool(dx):
+        return grasp.object_in_tool(
+            dx.site_xpos[idx.tcp_site],
+            dx.site_xmat[idx.tcp_site].reshape(3, 3),
+            dx.xpos[idx.object_body],
+            dx.xmat[idx.object_body].reshape(3, 3),
+        )
+
+    def step(carry, x):
+        dx, rel = carry
+        back, lift, grip, k = x
+        dx = dx.replace(
+            mocap_pos=dx.mocap_pos.at[idx.wrist_mocap].set(
+                grasp.wrist_target(pos, rot, back, lift, jp)
+            ),
+            ctrl=dx.ctrl.at[fingers].set(grip),
+        )
+        dx = mjx.step(mx, dx)
+        rel = jax.tree.map(
+            lambda new, old: jp.where(k == params.closed_step, new, old), pose_in_tool(dx), rel
+        )
+        return (dx, rel), None
+
+    rel0 = (jp.zeros(3, jp.float32), jp.eye(3, dtype=jp.float32))
+    steps = jp.arange(params.back.shape[0])
+    (dx, rel_closed), _ = jax.lax.scan(
+        step, (dx, rel0), (params.back, params.lift, params.grip, steps)
+    )
+    slip_t, slip_cos = grasp.slip(rel_closed, pose_in_tool(dx), jp)
+    return Measures(
+        in_table=grasp.pregrasp_in_table(pos, rot, params.corners, params.task.pregrasp_offset, jp),
+        finite=jp.all(jp.isfinite(jp.concatenate([dx.qpos, dx.qvel]))),
+        speed=jp.max(jp.abs(dx.qvel)),
+        rise=dx.xpos[idx.object_body, 2] - params.object_qpos[2],
+        touch=dx.sensordata[jp.asarray(idx.pad_sensors)],
+        slip_t=slip_t,
+        slip_cos=slip_cos,
+    )
+
+
+def _cell(model: tuple[mjx.Model, RolloutParams], error: jax.Array) -> jax.Array:
+    mx, params = model
+    return rollout(mx, error, params)
+
+
+def make_simulator(cfg: GraspConfig, obj: objects.ObjectModel) -> boundary.VmapSimulator:
+    """`jax.jit(jax.vmap(rollout))` over batches of `cfg.sim.batch_size` on the default device.
+
+    Args:
+        cfg: the grasp config, `sim.backend` mjx.
+        obj: the loaded object.
+    """
+    m = build_model(obj, cfg.gripper, cfg.sim)
+    impl = cfg.sim.impl
+    params = grasp.rollout_params(cfg, m, obj.T_og, impl, cfg.sim.batch_size)
+    return boundary.VmapSimulator(
+        _cell,
+        (mjx.put_model(m, impl=impl), device_params(params)),
+        batch_size=cfg.sim.batch_size,
+        steps_per_cell=len(params.back),
+        config=cfg,
+        metadata=grasp.metadata(cfg, obj),
+    )
