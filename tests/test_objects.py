@@ -304,13 +304,13 @@ def test_reduce_hull_caps_vertices_inside_original():
     rng = np.random.default_rng(0)
     pts = rng.normal(size=(500, 3))
     pts /= np.linalg.norm(pts, axis=1, keepdims=True)
-    out = objects.reduce_hull(pts, 16)
+    out = objects.meshes.reduce_hull(pts, 16)
     assert len(out) <= 16
     assert all(np.any(np.all(pts == p, axis=1)) for p in out)  # a subset of the input
     assert np.all(_inside(out, pts, tol=1e-9))
     assert ConvexHull(out).volume > 0.5 * ConvexHull(pts).volume
     small = pts[:6]
-    assert len(objects.reduce_hull(small, 48)) == len(ConvexHull(small).vertices)
+    assert len(objects.meshes.reduce_hull(small, 48)) == len(ConvexHull(small).vertices)
 
 
 def test_coacd_hulls_cached_and_reused(tmp_path, monkeypatch):
@@ -346,9 +346,9 @@ def test_coacd_hulls_cached_and_reused(tmp_path, monkeypatch):
 
 def test_cache_dir_from_environment(tmp_path, monkeypatch):
     monkeypatch.setenv("TASKPOSE_CACHE", str(tmp_path / "env"))
-    assert objects.default_cache_dir() == tmp_path / "env"
+    assert objects.coacd.default_cache_dir() == tmp_path / "env"
     monkeypatch.delenv("TASKPOSE_CACHE")
-    assert objects.default_cache_dir() == Path.home() / ".cache" / "taskpose_mjx" / "coacd"
+    assert objects.coacd.default_cache_dir() == Path.home() / ".cache" / "taskpose_mjx" / "coacd"
 
 
 def test_corrupt_cache_file_is_recomputed(tmp_path):
@@ -356,7 +356,7 @@ def test_corrupt_cache_file_is_recomputed(tmp_path):
     cfg = _l_config(mesh)
     cache = tmp_path / "cache"
     cache.mkdir()
-    key = objects.coacd_cache_key(hashlib.sha256(mesh.read_bytes()).hexdigest(), cfg)
+    key = objects.coacd.cache_key(hashlib.sha256(mesh.read_bytes()).hexdigest(), cfg)
     (cache / f"{key}.npz").write_bytes(b"garbage")
     model = objects.load_object(cfg, cache_dir=cache)
     assert len(model.hulls) >= 2

@@ -1,13 +1,13 @@
-"""Objects to grasp: procedural YCB stand-ins, real meshes from a path, CoACD collision hulls.
+"""Objects to grasp: their configs, and `load_object`, which builds one in the object frame.
 
 Every object is returned as an `ObjectModel` in the object frame of `docs/architecture.md`: origin at
 the bottom centre of the axis-aligned bounds in the stable resting pose, z up, resting on z = 0. Its
 collision geometry is a short tuple of convex vertex sets (one MuJoCo mesh geom each).
 
-Procedural stand-ins are generated here from the dimensions of the YCB google_16k meshes (measured
-once, see `assets/objects/README.md`); their hulls are built analytically, so no decomposition runs.
-Real meshes are decomposed with CoACD and the result is cached on disk, keyed by the mesh bytes and
-every parameter that changes the hulls.
+- `procedural.py`: the stand-ins of the five YCB objects, generated from the dimensions of the YCB
+  google_16k meshes (see `assets/objects/README.md`), with analytic hulls.
+- `meshes.py`: real meshes read from a path, and the hull vertex cap.
+- `coacd.py`: CoACD decompositions of real meshes, cached on disk by mesh bytes and parameters.
 """
 
 from __future__ import annotations
@@ -15,18 +15,15 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import importlib.resources
-import json
-import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import trimesh
 import yaml
-from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
+
+from taskpose_mjx.sim.objects import coacd, meshes, procedural
 
 _CONF_DIR = importlib.resources.files("taskpose_mjx.conf") / "object"
 PROCEDURAL_OBJECTS = ("cracker_box", "mustard_bottle", "bleach_cleanser", "bowl", "mug")
@@ -39,10 +36,6 @@ YCB_IDS = {
     "bowl": "024_bowl",
     "mug": "025_mug",
 }
-
-# Bump when a generator or the hull pipeline changes, so stale caches and hashes are not reused.
-_GENERATOR_VERSION = 1
-_CACHE_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -270,8 +263,8 @@ def load_object(cfg: ObjectConfig, cache_dir: str | Path | None = None) -> Objec
     """
     vertices, faces, hulls, mesh_hash = _geometry(cfg)
     if hulls is None:
-        hulls = _cached_coacd(vertices, faces, mesh_hash, cfg, cache_dir)
-    hulls = tuple(_readonly(reduce_hull(h, cfg.coacd.max_hull_vertices)) for h in hulls)
+        hulls = coacd.cached_hulls(vertices, faces, mesh_hash, cfg, cache_dir)
+    hulls = tuple(_readonly(meshes.reduce_hull(h, cfg.coacd.max_hull_vertices)) for h in hulls)
     return ObjectModel(
         name=cfg.name,
         mass=float(cfg.mass),
@@ -285,64 +278,18 @@ def load_object(cfg: ObjectConfig, cache_dir: str | Path | None = None) -> Objec
     )
 
 
-def reduce_hull(points: np.ndarray, max_vertices: int) -> np.ndarray:
-    """Returns the vertices of the convex hull of `points`, at most `max_vertices` of them.
-
-    When the hull has too many vertices, a subset is chosen by farthest-point sampling (starting
-    from the vertex farthest from the centroid) and its hull is returned. The result lies inside
-    the original hull and keeps its extreme points, which is what contact needs.
-
-    Args:
-        points: (n, 3) points, n >= 4, not all coplanar.
-        max_vertices: Cap on the returned vertex count, >= 4.
-
-    Returns:
-        (k, 3) float64 hull vertices, k <= max_vertices.
-    """
-    points = np.asarray(points, dtype=np.float64)
-    verts = points[ConvexHull(points).vertices]
-    if len(verts) <= max_vertices:
-        return verts
-    chosen = [int(np.argmax(np.linalg.norm(verts - verts.mean(0), axis=1)))]
-    dist = np.linalg.norm(verts - verts[chosen[0]], axis=1)
-    for _ in range(max_vertices - 1):
-        i = int(np.argmax(dist))
-        chosen.append(i)
-        dist = np.minimum(dist, np.linalg.norm(verts - verts[i], axis=1))
-    sub = verts[np.sort(chosen)]
-    return sub[ConvexHull(sub).vertices]
-
-
-def default_cache_dir() -> Path:
-    """Returns the CoACD cache folder: `$TASKPOSE_CACHE` or `~/.cache/taskpose_mjx/coacd`."""
-    env = os.environ.get("TASKPOSE_CACHE")
-    return Path(env) if env else Path.home() / ".cache" / "taskpose_mjx" / "coacd"
-
-
-def coacd_cache_key(mesh_hash: str, cfg: ObjectConfig) -> str:
-    """Returns the cache key of a decomposition: mesh bytes, CoACD parameters, euler and scale."""
-    key = {
-        "version": _CACHE_VERSION,
-        "mesh_hash": mesh_hash,
-        "coacd": dataclasses.asdict(cfg.coacd),
-        "euler": list(cfg.euler),
-        "scale": cfg.scale,
-    }
-    return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
-
-
 def _geometry(cfg: ObjectConfig) -> tuple[np.ndarray, np.ndarray, list[np.ndarray] | None, str]:
     """Visual mesh and (procedural only) hulls in the object frame, and the mesh hash."""
     R = Rotation.from_euler("xyz", cfg.euler).as_matrix() * cfg.scale
     if cfg.mesh is None:
-        hulls, visual, mesh_hash = _procedural(cfg.name)
+        hulls, visual, mesh_hash = procedural.generate(cfg.name)
         vertices, faces = np.asarray(visual.vertices), np.asarray(visual.faces)
     else:
         path = Path(cfg.mesh).expanduser()
         if not path.is_file():
             raise ValueError(f"object mesh file not found: {path}")
         mesh_hash = hashlib.sha256(path.read_bytes()).hexdigest()
-        vertices, faces = _read_mesh(path)
+        vertices, faces = meshes.read_mesh(path)
         hulls = None
     vertices = vertices @ R.T
     lo, hi = vertices.min(0), vertices.max(0)
@@ -350,227 +297,6 @@ def _geometry(cfg: ObjectConfig) -> tuple[np.ndarray, np.ndarray, list[np.ndarra
     if hulls is not None:
         hulls = [h @ R.T - offset for h in hulls]
     return vertices - offset, np.asarray(faces, dtype=np.int64), hulls, mesh_hash
-
-
-# --- real meshes -----------------------------------------------------------------------------
-
-
-def _read_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    try:
-        loaded = trimesh.load(str(path), force="mesh", process=False)
-    except Exception as e:  # trimesh raises many types for unreadable files
-        raise ValueError(f"cannot read object mesh {path}: {e}") from e
-    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-        raise ValueError(f"object mesh {path} holds no triangles")
-    # Textured OBJs split vertices along UV seams; only geometry matters here, so weld them.
-    mesh = trimesh.Trimesh(vertices=loaded.vertices, faces=loaded.faces, process=True)
-    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
-
-
-def _cached_coacd(
-    vertices: np.ndarray,
-    faces: np.ndarray,
-    mesh_hash: str,
-    cfg: ObjectConfig,
-    cache_dir: str | Path | None,
-) -> list[np.ndarray]:
-    folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    path = folder / f"{coacd_cache_key(mesh_hash, cfg)}.npz"
-    if path.is_file():
-        try:
-            with np.load(path) as z:
-                return np.split(z["vertices"], z["offsets"][1:-1])
-        except (OSError, KeyError, ValueError):
-            pass  # a corrupt or foreign file: decompose again and overwrite it
-    hulls = _run_coacd(vertices, faces, cfg.coacd)
-    offsets = np.cumsum([0] + [len(h) for h in hulls])
-    folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=path.stem, suffix=".tmp.npz")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, vertices=np.concatenate(hulls), offsets=offsets)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a shared cache should be readable
-        os.replace(tmp, path)  # atomic: a concurrent reader sees the old file or the new one
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return hulls
-
-
-def _run_coacd(vertices: np.ndarray, faces: np.ndarray, c: CoacdConfig) -> list[np.ndarray]:
-    import coacd  # imported late: it prints a banner and is only needed for real meshes
-
-    coacd.set_log_level("error")
-    parts = coacd.run_coacd(
-        coacd.Mesh(vertices, faces),
-        threshold=c.threshold,
-        max_convex_hull=c.max_hulls,
-        max_ch_vertex=c.max_hull_vertices,
-        # CoACD's own decimation cuts the hulls' corners (a bottle's hulls then ended 2 mm above
-        # its base and it sank on the table); `reduce_hull` keeps a subset of the hull vertices
-        # spread by farthest-point sampling, so the extremes survive.
-        decimate=False,
-        resolution=c.resolution,
-        preprocess_resolution=c.preprocess_resolution,
-        mcts_iterations=c.mcts_iterations,
-        seed=c.seed,
-    )
-    hulls = []
-    for v, _ in parts:
-        v = np.asarray(v, dtype=np.float64)
-        # Slivers CoACD sometimes emits have no volume and no use for contact.
-        if len(v) >= 4 and np.linalg.matrix_rank(v - v.mean(0), tol=1e-6) == 3:
-            hulls.append(reduce_hull(v, c.max_hull_vertices))
-    if not hulls:
-        raise ValueError("CoACD returned no usable convex hull")
-    return hulls
-
-
-# --- procedural stand-ins --------------------------------------------------------------------
-#
-# Dimensions in metres, measured on the YCB google_16k meshes (see assets/objects/README.md).
-# Bottle and box cross-sections are described by rings (z, semi-axis x, semi-axis y, centre x);
-# the hull of consecutive rings is convex where the radius profile is concave, which these are.
-
-_PARAMS: dict[str, dict] = {
-    "cracker_box": {"size": [0.060, 0.158, 0.210]},
-    "mustard_bottle": {
-        "ring_points": 16,
-        "pieces": [
-            [
-                [0.000, 0.0440, 0.0270, 0.0],
-                [0.017, 0.0480, 0.0285, 0.0],
-                [0.070, 0.0405, 0.0252, 0.0],
-            ],
-            [
-                [0.070, 0.0405, 0.0252, 0.0],
-                [0.110, 0.0480, 0.0256, 0.0],
-                [0.133, 0.0420, 0.0262, 0.0],
-            ],
-            [
-                [0.133, 0.0420, 0.0262, 0.0],
-                [0.147, 0.0290, 0.0262, 0.0],
-                [0.155, 0.0200, 0.0200, 0.0],
-            ],
-            [
-                [0.155, 0.0200, 0.0200, 0.0],
-                [0.171, 0.0200, 0.0200, 0.0],
-                [0.191, 0.0090, 0.0090, 0.0],
-            ],
-        ],
-    },
-    "bleach_cleanser": {
-        "ring_points": 16,
-        "pieces": [
-            [
-                [0.000, 0.0482, 0.0330, -0.0020],
-                [0.060, 0.0476, 0.0307, 0.0024],
-                [0.154, 0.0419, 0.0249, 0.0083],
-            ],
-            [[0.154, 0.0419, 0.0249, 0.0083], [0.213, 0.0350, 0.0255, 0.0110]],
-            [[0.213, 0.0350, 0.0255, 0.0110], [0.229, 0.0160, 0.0160, 0.0090]],
-            [
-                [0.229, 0.0155, 0.0155, 0.0090],
-                [0.241, 0.0155, 0.0155, 0.0090],
-                [0.2506, 0.0120, 0.0120, 0.0090],
-            ],
-        ],
-    },
-    # Shell of revolution: the (r, z) profile of the wall, the floor disc, and the sector count.
-    "bowl": {
-        "outer": [[0.0661, 0.000], [0.0808, 0.055]],
-        "inner": [[0.0631, 0.004], [0.0768, 0.055]],
-        "floor": [0.0645, 0.004],
-        "sectors": 15,
-    },
-    "mug": {
-        "outer": [[0.0413, 0.000], [0.0465, 0.081]],
-        "inner": [[0.0397, 0.006], [0.0445, 0.081]],
-        "floor": [0.0400, 0.006],
-        "sectors": 12,
-        # Handle centreline in the (x, z) plane from the upper to the lower root, bar thickness in
-        # that plane and width along y.
-        "handle": [[0.040, 0.0655], [0.0665, 0.0615], [0.0674, 0.0235], [0.040, 0.0165]],
-        "handle_thickness": 0.0060,
-        "handle_width": 0.0140,
-    },
-}
-
-
-def _procedural(name: str) -> tuple[list[np.ndarray], trimesh.Trimesh, str]:
-    p = _PARAMS[name]
-    blob = json.dumps({"name": name, "version": _GENERATOR_VERSION, "params": p}, sort_keys=True)
-    mesh_hash = hashlib.sha256(blob.encode()).hexdigest()
-    if name == "cracker_box":
-        hulls, visual = _box(p)
-    elif name in ("mustard_bottle", "bleach_cleanser"):
-        hulls, visual = _bottle(p)
-    else:
-        hulls, visual = _vessel(p)
-    return hulls, visual, mesh_hash
-
-
-def _box(p: dict) -> tuple[list[np.ndarray], trimesh.Trimesh]:
-    visual = trimesh.creation.box(extents=p["size"])
-    visual.apply_translation([0.0, 0.0, p["size"][2] / 2])
-    return [np.asarray(visual.vertices, dtype=np.float64)], visual
-
-
-def _bottle(p: dict) -> tuple[list[np.ndarray], trimesh.Trimesh]:
-    t = np.linspace(0.0, 2 * np.pi, p["ring_points"], endpoint=False)
-    hulls = []
-    for piece in p["pieces"]:
-        rings = [
-            np.column_stack([cx + a * np.cos(t), b * np.sin(t), np.full_like(t, z)])
-            for z, a, b, cx in piece
-        ]
-        hulls.append(np.concatenate(rings))
-    return hulls, _union_of_hulls(hulls)
-
-
-def _vessel(p: dict) -> tuple[list[np.ndarray], trimesh.Trimesh]:
-    """A bowl or mug: floor disc, a ring of wall sectors, optionally a handle on +x."""
-    (ro0, zo0), (ro1, zo1) = p["outer"]
-    (ri0, zi0), (ri1, zi1) = p["inner"]
-    profile = np.array([[ro0, zo0], [ro1, zo1], [ri1, zi1], [ri0, zi0]])
-    n = p["sectors"]
-    hulls = []
-    rf, zf = p["floor"]
-    t = np.linspace(0.0, 2 * np.pi, 24, endpoint=False)
-    disc = np.column_stack([rf * np.cos(t), rf * np.sin(t)])
-    hulls.append(np.concatenate([np.column_stack([disc, np.full(24, z)]) for z in (0.0, zf)]))
-    # Each sector's hull is convex because its (r, z) profile is; the concave inner arc is
-    # bridged by a chord, which thickens the wall by r (1 - cos(pi / n)) at the sector middle.
-    for k in range(n):
-        angles = 2 * np.pi * (k + np.array([0.0, 0.5, 1.0])) / n
-        hulls.append(
-            np.array([[r * np.cos(a), r * np.sin(a), z] for a in angles for r, z in profile])
-        )
-    section = np.array([[0.0, 0.0], [ro0, zo0], [ro1, zo1], [ri1, zi1], [ri0, zi0], [0.0, zi0]])
-    body = trimesh.creation.revolve(np.vstack([section, section[:1]]), sections=6 * n)
-    if "handle" not in p:
-        return hulls, body
-    handle = _handle(p["handle"], p["handle_thickness"], p["handle_width"])
-    hulls += handle
-    return hulls, trimesh.util.concatenate([body, _union_of_hulls(handle)])
-
-
-def _handle(centreline: list, thickness: float, width: float) -> list[np.ndarray]:
-    """Straight bars along a polyline in the xz plane, each a box extended by half its thickness
-    at both ends so that consecutive bars overlap at the bends."""
-    pts = np.asarray(centreline, dtype=np.float64)
-    bars = []
-    for a, b in zip(pts[:-1], pts[1:], strict=True):
-        u = (b - a) / np.linalg.norm(b - a)
-        nrm = np.array([-u[1], u[0]])
-        h = thickness / 2
-        corners = [end + s * h * nrm for end in (a - h * u, b + h * u) for s in (-1.0, 1.0)]
-        bars.append(np.array([[c[0], y, c[1]] for c in corners for y in (-width / 2, width / 2)]))
-    return bars
-
-
-def _union_of_hulls(hulls: list[np.ndarray]) -> trimesh.Trimesh:
-    return trimesh.util.concatenate([trimesh.convex.convex_hull(h) for h in hulls])
 
 
 # --- helpers ---------------------------------------------------------------------------------
