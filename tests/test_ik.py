@@ -14,13 +14,14 @@ from scipy.spatial.transform import Rotation
 from taskpose_mjx import open_acceptance
 from taskpose_mjx.outcomes import Outcome
 from taskpose_mjx.sim import tasks
+from taskpose_mjx.sim.scenes import ik as robot
 from taskpose_mjx.sim.tasks import ik
-from taskpose_mjx.sim.tasks.ik import closed_form as kinematics
+from taskpose_mjx.sim.tasks.ik import closed_form, collision, kinematics, solver
 
 
 @pytest.fixture(scope="module")
 def model():
-    return ik.build_model()
+    return robot.build_model()
 
 
 @pytest.fixture(scope="module")
@@ -41,8 +42,8 @@ def test_closed_form_matches_mujoco_and_finds_the_configuration(model, params):
         T_wm[:3, :3], T_wm[:3, 3] = d.site_xmat[mount].reshape(3, 3), d.site_xpos[mount]
         T_wf[:3, :3], T_wf[:3, 3] = d.site_xmat[flange].reshape(3, 3), d.site_xpos[flange]
         T06 = np.linalg.inv(T_wm) @ T_wf
-        np.testing.assert_allclose(kinematics.forward(q), T06, atol=1e-9)
-        sols = kinematics.inverse(T06)
+        np.testing.assert_allclose(closed_form.forward(q), T06, atol=1e-9)
+        sols = closed_form.inverse(T06)
         assert 1 <= len(sols) <= 8
         assert min(np.abs(np.angle(np.exp(1j * (s - q)))).max() for s in sols) < 1e-6
 
@@ -50,7 +51,7 @@ def test_closed_form_matches_mujoco_and_finds_the_configuration(model, params):
 def test_forward_matches_native_mujoco(model, params):
     d = mujoco.MjData(model)
     rng = np.random.default_rng(1)
-    fk = jax.jit(ik.forward)
+    fk = jax.jit(kinematics.forward)
     for _ in range(20):
         base, q = rng.uniform(-1, 1, 3), rng.uniform(-np.pi, np.pi, 6)
         d.qpos[:3], d.qpos[3:] = base, q
@@ -69,21 +70,21 @@ def test_dls_agrees_with_closed_form_on_random_targets(model, params):
     flanges = []
     for i in range(300):
         if i % 2 == 0:
-            flanges.append(kinematics.forward(rng.uniform(-np.pi, np.pi, 6)))
+            flanges.append(closed_form.forward(rng.uniform(-np.pi, np.pi, 6)))
         else:
             T = np.eye(4)
             T[:3, :3] = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
             T[:3, 3] = rng.uniform([-1.0, -1.0, -0.6], [1.0, 1.0, 1.1])
             flanges.append(T)
     lower, upper = model.jnt_range[list(params.index.arm_joints)].T
-    expected = np.array([kinematics.reachable(T, lower, upper) for T in flanges])
+    expected = np.array([closed_form.reachable(T, lower, upper) for T in flanges])
     # The target is the TCP: the flange pose in the world (base at the origin), then the tool.
-    T_6t = np.linalg.inv(ik.site_pose(model, "flange")) @ ik.site_pose(model, "tcp")
+    T_6t = np.linalg.inv(robot.site_pose(model, "flange")) @ robot.site_pose(model, "tcp")
     targets = np.asarray(params.offsets[0], float) @ np.array(flanges) @ T_6t
     task = params.task
 
     def reaches(pos, rot):
-        q, pos_err, rot_err, _ = ik.solve(jp.zeros(3), pos, rot, params)
+        q, pos_err, rot_err, _ = solver.solve(jp.zeros(3), pos, rot, params)
         inside = jp.all((q >= params.lower) & (q <= params.upper), axis=-1)
         return jp.any((pos_err <= task.pos_tol) & (rot_err <= task.rot_tol) & inside)
 
@@ -144,7 +145,7 @@ def test_footprint_collision_against_a_dense_point_check(params):
     tc = np.asarray(params.table_pos[:2])
     u, v = np.meshgrid(np.linspace(-1, 1, 60), np.linspace(-1, 1, 60))
     local = np.stack([u.ravel() * hb[0], v.ravel() * hb[1]], 1)
-    collides = jax.jit(ik.footprint_collides)
+    collides = jax.jit(collision.footprint_collides)
     for _ in range(200):
         base = rng.uniform([-1.2, -1.2, -np.pi], [0.2, 1.2, np.pi])
         c, s = np.cos(base[2]), np.sin(base[2])
@@ -161,14 +162,14 @@ def test_footprint_collision_against_a_dense_point_check(params):
 def test_links_collide_with_the_table_and_the_base(params):
     base = jp.asarray([-0.65, 0.0, 0.0])  # the selected base pose of the mug
     cases = [
-        (ik.HOME, False),
+        (solver.HOME, False),
         ((0.0, -np.pi / 2, 0.0, 0.0, 0.0, 0.0), False),  # the arm straight up
         ((np.pi, 0.0, 0.0, 0.0, 0.0, 0.0), True),  # stretched forward below the table top
         ((0.0, np.pi / 2, 0.0, 0.0, 0.0, 0.0), True),  # the upper arm down through the base
     ]
     for q, expected in cases:
-        frames, _ = ik.forward(base, jp.asarray(q, jp.float32), params)
-        assert bool(ik.links_collide(base, frames, params)) == expected, q
+        frames, _ = kinematics.forward(base, jp.asarray(q, jp.float32), params)
+        assert bool(collision.links_collide(base, frames, params)) == expected, q
 
 
 def test_config_from_dict_accepts_the_grasp_sim_node_and_refuses_typos():
@@ -213,7 +214,7 @@ def test_taskpose_sweep_task_ik_end_to_end(tmp_path):
     assert (
         amap.attrs["T_ob"]
         == np.asarray(
-            ik.rollout_params(ik.default_config("mug"), ik.build_model()).T_ob, float
+            ik.rollout_params(ik.default_config("mug"), robot.build_model()).T_ob, float
         ).tolist()
     )
 

@@ -15,6 +15,7 @@ from taskpose_mjx.sim import (
     objects,  # noqa: E402
     tasks,  # noqa: E402
 )
+from taskpose_mjx.sim.scenes import ik as robot  # noqa: E402
 from taskpose_mjx.sim.tasks import ik  # noqa: E402
 
 _LABELS = {
@@ -63,7 +64,7 @@ def plot_base_poses(
     """
     errors = planar_errors() if errors is None else np.asarray(errors, float)
     codes = tasks.simulate(cfg, errors)
-    params = ik.rollout_params(cfg, ik.build_model())
+    params = ik.rollout_params(cfg, robot.build_model())
     bases = np.asarray(ik.base_pose(errors, params.T_wo, params.T_ob), float)
     selected = np.asarray(ik.base_pose(np.zeros(6), params.T_wo, params.T_ob), float)
     vertices, _, _ = objects.load_mesh(cfg.object)
