@@ -11,8 +11,8 @@ import pytest
 import yaml
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx import ErrorGrid
-from taskpose_mjx.evaluation import policies, trials
+from taskpose_mjx import ErrorGrid, plotting
+from taskpose_mjx.evaluation import experiments, policies, reports, trials
 from taskpose_mjx.evaluation.experiments import grasp as experiment
 from taskpose_mjx.sim import objects
 from taskpose_mjx.sim.scenes.grasp import build_model
@@ -110,7 +110,9 @@ def test_visible_fraction_follows_occlusion():
 
 def test_plot_trial(tmp_path):
     path = tmp_path / "trial.png"
-    trials.plot_trial(trials.make_trial("mug", 0.3, (0, 4, 5)), path)
+    fig = plotting.plot_trial(trials.make_trial("mug", 0.3, (0, 4, 5)))
+    assert len(fig.axes) == 16  # two rows of eight views
+    fig.savefig(path, dpi=110)
     assert path.stat().st_size > 10_000
 
 
@@ -137,9 +139,9 @@ def test_evaluator_end_to_end(tmp_path):
     out = tmp_path / "results"
     with open(out / "table_grasp.csv") as f:
         rows = list(csv.DictReader(f))
-    assert list(rows[0]) == list(experiment.CSV_COLUMNS)
+    assert list(rows[0]) == list(reports.CSV_COLUMNS)
     assert {(r["method"], r["object"]) for r in rows} == {
-        (m, o) for m in experiment.METHODS for o in ("cracker_box", "all")
+        (m, o) for m in policies.METHODS for o in ("cracker_box", "all")
     }
     for r in rows:
         attempts, trials_ = int(r["attempts"]), int(r["trials"])
@@ -160,7 +162,7 @@ def test_evaluator_end_to_end(tmp_path):
     params = grasp_native.native_params(grasp_cfg, m, obj.T_og)
     executed = [r for r in results.records if r.view]
     for r in executed:
-        seed = experiment.trial_seed(cfg.seed, "cracker_box", r.trial)
+        seed = experiments.trial_seed(cfg.seed, "cracker_box", r.trial)
         t = trials.make_trial("cracker_box", r.occlusion, seed, cfg.trial)
         ref = errors_numpy(t.views[r.view - 1].estimate, t.true_pose[None])[0]
         np.testing.assert_allclose(r.true_error, ref, atol=1e-5)

@@ -21,6 +21,7 @@ from scipy.spatial.transform import Rotation
 from taskpose_mjx import plotting
 from taskpose_mjx.core.acceptance_map import create_or_resume, iter_chunks, open_acceptance
 from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.evaluation import policies
 
 DPI = 40
 STEP = math.radians(15)
@@ -149,9 +150,9 @@ def test_plot_success_curves():
 
 
 def test_first_execution():
-    assert plotting.first_execution([0.1, 0.7, 0.9], 0.6) == 2
-    assert plotting.first_execution([0.1, 0.2], 0.6) == 0
-    assert plotting.first_execution([0.6], 0.6) == 1
+    assert policies.first_execution([0.1, 0.7, 0.9], 0.6) == 2
+    assert policies.first_execution([0.1, 0.2], 0.6) == 0
+    assert policies.first_execution([0.6], 0.6) == 1
 
 
 def test_plot_decisions_marks_each_execution():

@@ -15,6 +15,7 @@ Each policy is a frozen dataclass with a threshold and `decide(estimate, samples
 """
 
 import dataclasses
+from collections.abc import Sequence
 from typing import Protocol
 
 import jax
@@ -159,3 +160,43 @@ POLICIES = {
     "GU": GaussianUncertainty,
     "Ours": SuccessProbability,
 }
+# The order of the seed paper's tables.
+METHODS = ("Ours", "GU", "VC", "BE")
+
+
+@dataclasses.dataclass(frozen=True)
+class PolicyConfig:
+    """Thresholds of the four policies.
+
+    Attributes:
+      vc_threshold: VC executes when the visible fraction is at least this.
+      gu_alpha: GU executes when the Henze-Zirkler p-value is at least this.
+      gu_samples: samples GU draws by weight for the test.
+      ours_threshold: Ours executes when the success probability is at least this.
+      ours_p_thres: Ours drops error cells at or below this probability.
+      count_unstable: whether Ours's acceptance map counts unstable successes as accepted.
+    """
+
+    vc_threshold: float = 0.7
+    gu_alpha: float = 0.05
+    gu_samples: int = 500
+    ours_threshold: float = 0.6
+    ours_p_thres: float = 0.0
+    count_unstable: bool = True
+
+    def build(self) -> dict[str, Policy]:
+        """The four policies, keyed by method name, in the order of `METHODS`."""
+        return {
+            "Ours": SuccessProbability(threshold=self.ours_threshold, p_thres=self.ours_p_thres),
+            "GU": GaussianUncertainty(threshold=self.gu_alpha, n=self.gu_samples),
+            "VC": VisualConfidence(threshold=self.vc_threshold),
+            "BE": BlindExecution(),
+        }
+
+
+def first_execution(scores: Sequence[float], threshold: float) -> int:
+    """The 1-based view at which a policy with these per-view scores executes; 0 if it never does."""
+    for v, s in enumerate(scores):
+        if s >= threshold:
+            return v + 1
+    return 0

@@ -37,7 +37,6 @@ Only the distribution and the estimate are the tracker's output; the true pose i
 
 import dataclasses
 import math
-from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -163,11 +162,12 @@ def _pose(euler_xyz: np.ndarray, pos: np.ndarray) -> np.ndarray:
     return t
 
 
-def _from_error(v: np.ndarray) -> np.ndarray:
+def error_pose(v: np.ndarray) -> np.ndarray:
+    """Poses (..., 4, 4) of error 6-vectors (..., 6), in float64 numpy (`se3.pose_from_error`)."""
     return _pose(v[..., 3:], v[..., :3])
 
 
-def _about_axis(theta: np.ndarray, axis_xy: tuple[float, float]) -> np.ndarray:
+def about_axis(theta: np.ndarray, axis_xy: tuple[float, float]) -> np.ndarray:
     """Rotations (..., 4, 4) by `theta` about the vertical axis through `axis_xy`."""
     theta = np.asarray(theta, np.float64)
     a = np.array([axis_xy[0], axis_xy[1], 0.0])
@@ -219,7 +219,7 @@ def make_trial(
         info += visible * (1.0 + distinctive)
         sigma = sigma0 * (1.0 + cfg.occlusion_gain * occluded) / math.sqrt(info)
         z = cfg.drift_correlation * z + math.sqrt(1 - cfg.drift_correlation**2) * rng.normal(size=6)
-        centre = true_pose @ np.linalg.inv(_from_error(sigma * z))
+        centre = true_pose @ np.linalg.inv(error_pose(sigma * z))
 
         # Modes as (mass, centre of each sample or of the mode, the estimate's candidate centre).
         n = cfg.samples
@@ -235,8 +235,8 @@ def make_trial(
         else:
             lo, hi = (window, window + math.pi) if sym.kind == "arc" else (-math.pi, math.pi)
             masses, offsets, est_offsets = [1.0], [rng.uniform(lo, hi, n)], [rng.uniform(lo, hi)]
-        mode_centres = [centre @ _about_axis(np.asarray(o), sym.axis_xy) for o in est_offsets]
-        sample_centres = [centre @ _about_axis(o, sym.axis_xy) for o in offsets]
+        mode_centres = [centre @ about_axis(np.asarray(o), sym.axis_xy) for o in est_offsets]
+        sample_centres = [centre @ about_axis(o, sym.axis_xy) for o in offsets]
         spurious = rng.random() < cfg.spurious_rate * occluded
         if spurious:
             mass = rng.uniform(0.1, 0.6)
@@ -248,55 +248,8 @@ def make_trial(
             sample_centres.append(shift @ sample_centres[0])
         mode_of = rng.choice(len(masses), size=n, p=np.asarray(masses) / sum(masses))
         base = np.stack(sample_centres)[mode_of, np.arange(n)]
-        samples = base @ _from_error(sigma * rng.normal(size=(n, 6)))
+        samples = base @ error_pose(sigma * rng.normal(size=(n, 6)))
         weights = np.exp(cfg.weight_jitter * rng.normal(size=n))
         estimate = mode_centres[int(np.argmax(masses))]
         views.append(View(estimate, samples, weights, visible, bool(resolved), bool(spurious)))
     return Trial(object_name, float(occlusion), tuple(seed), true_pose, tuple(views))
-
-
-def plot_trial(trial: Trial, path: str | Path) -> None:
-    """Draws a trial's distributions, one column per view, as the policies see them.
-
-    Row one: rotation error about the object's z (deg) against x translation error (mm) of every
-    sample with respect to the estimate, the marker area proportional to its weight; the star is
-    the estimate's true error. Row two: y against x translation error (mm).
-
-    Args:
-      trial: the trial.
-      path: the PNG file to write.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    k = len(trial.views)
-    fig, axes = plt.subplots(2, k, figsize=(2.3 * k, 5.0), sharex=True, sharey="row")
-    for v, view in enumerate(trial.views):
-        e = np.asarray(sample_errors(view.estimate, view.samples), np.float64)
-        true = trial.true_error(v)
-        size = 4.0 * view.weights / view.weights.mean()
-        top, bottom = axes[0, v], axes[1, v]
-        top.scatter(1e3 * e[:, 0], np.degrees(e[:, 5]), s=size, alpha=0.3, lw=0, c="tab:blue")
-        top.scatter(1e3 * true[0], np.degrees(true[5]), marker="*", s=120, c="tab:red")
-        bottom.scatter(1e3 * e[:, 0], 1e3 * e[:, 1], s=size, alpha=0.3, lw=0, c="tab:blue")
-        bottom.scatter(1e3 * true[0], 1e3 * true[1], marker="*", s=120, c="tab:red")
-        state = "resolved" if view.resolved else "ambiguous"
-        top.set_title(
-            f"view {v + 1}\nvisible {view.visible_fraction:.0%}, {state}"
-            + (", spurious" if view.spurious else ""),
-            fontsize=8,
-        )
-        top.set_ylim(-185, 185)
-        bottom.set_xlabel("tx error (mm)", fontsize=8)
-    axes[0, 0].set_ylabel("rz error (deg)")
-    axes[1, 0].set_ylabel("ty error (mm)")
-    fig.suptitle(
-        f"{trial.object_name}, occlusion {trial.occlusion:.0%}: samples' errors w.r.t. the "
-        "estimate (blue, area ∝ weight) and the estimate's true error (red star)",
-        fontsize=10,
-    )
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)

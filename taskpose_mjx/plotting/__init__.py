@@ -1,31 +1,45 @@
-"""Figures of acceptance maps, estimated error spaces and decisions, built without `pyplot`."""
+"""Figures of the method and its evaluation, each a `matplotlib.figure.Figure` built without `pyplot`.
 
+Nothing here touches a global figure manager or a GUI backend: `fig.savefig(path)` works under any
+backend, and a notebook shows a figure as the last expression of a cell. Outcomes are drawn in the
+colours of `taskpose_mjx.outcomes.Outcome`.
+
+- `maps.py`: acceptance maps (the seed paper's Fig. 4 and 6), estimated error spaces, images;
+- `decisions.py`: success probability against the cell threshold, one trial's decisions;
+- `trials.py`: a synthetic trial's distributions, view by view;
+- `experiments.py`: a decision experiment's outcome per method, beside the paper's;
+- `ik.py`: the IK task's base poses from above (the paper's Fig. 3).
+"""
+
+from taskpose_mjx.plotting.decisions import plot_decisions, plot_success_curves
+from taskpose_mjx.plotting.experiments import plot_decision_counts
+from taskpose_mjx.plotting.ik import plot_base_poses
 from taskpose_mjx.plotting.maps import (
     OUTCOME_CMAP,
     OUTCOME_COLOURS,
     OUTCOME_NORM,
     draw_grippers,
-    first_execution,
     outcome_legend,
     plot_acceptance_slices,
-    plot_decisions,
     plot_error_space,
     plot_images,
-    plot_success_curves,
     tool_poses,
 )
+from taskpose_mjx.plotting.trials import plot_trial
 
 __all__ = [
     "OUTCOME_CMAP",
     "OUTCOME_COLOURS",
     "OUTCOME_NORM",
     "draw_grippers",
-    "first_execution",
     "outcome_legend",
     "plot_acceptance_slices",
+    "plot_base_poses",
+    "plot_decision_counts",
     "plot_decisions",
     "plot_error_space",
     "plot_images",
     "plot_success_curves",
+    "plot_trial",
     "tool_poses",
 ]

@@ -1,1 +1,93 @@
-"""The decision experiments, one module per task."""
+"""The decision experiments, one module per task, and the steps they share.
+
+A trial shows every policy the tracker's output view by view (`decide`): a policy executes at the
+first view whose score reaches its threshold, or abandons the trial after the last. An execution's
+true error `inv(estimate_v) @ true_pose` is then simulated by the task's own simulator, all of an
+object's executions in padded batches through the batch boundary (`execute`).
+
+Each experiment module provides `default_config()`, `config_from_dict(d)`, `run(config)` and
+`report(results) -> str`, which `taskpose-evaluate` calls (`tasks.Task.experiment` names it).
+"""
+
+import dataclasses
+import zlib
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.evaluation import policies
+from taskpose_mjx.evaluation.reports import TrialRecord
+from taskpose_mjx.evaluation.trials import Trial
+from taskpose_mjx.sim import boundary
+
+
+def trial_seed(seed: int, object_name: str, k: int) -> tuple[int, int, int]:
+    """The entropy of trial `k` of an object: stable whichever objects a run includes."""
+    return (seed, zlib.crc32(object_name.encode()), k)
+
+
+def view_seed(*entropy: int) -> int:
+    """A 32-bit seed of entropy (a trial's, then the view's index), for a policy's random draws."""
+    return int(np.random.SeedSequence(entropy).generate_state(1)[0])
+
+
+def decide(
+    trial: Trial,
+    methods: Mapping[str, policies.Policy],
+    acceptance: Any,
+    grid: ErrorGrid,
+    entropy: tuple[int, ...],
+    index: int,
+) -> list[TrialRecord]:
+    """What every policy decides on one trial, view by view; codes are 0 until `execute`.
+
+    Args:
+      trial: the trial.
+      methods: the policies by name.
+      acceptance: the object's acceptance map `1_acc` (for Ours).
+      grid: its grid.
+      entropy: the trial's entropy; view `v` of it seeds the policies' draws (`view_seed`).
+      index: the trial's index, recorded.
+    """
+    out = []
+    for method, policy in methods.items():
+        scores, view = [], 0
+        for v, obs in enumerate(trial.views):
+            context = policies.Context(
+                visible_fraction=obs.visible_fraction,
+                acceptance=acceptance,
+                grid=grid,
+                seed=view_seed(*entropy, v),
+            )
+            score = policy.score(obs.estimate, obs.samples, obs.weights, context)
+            scores.append(float(score))
+            if score >= policy.threshold:
+                view = v + 1
+                break
+        error = trial.true_error(view - 1) if view else np.zeros(6)
+        out.append(
+            TrialRecord(
+                method=method,
+                object=trial.object_name,
+                trial=index,
+                occlusion=trial.occlusion,
+                view=view,
+                code=0,
+                scores=tuple(scores),
+                true_error=tuple(float(e) for e in error),
+            )
+        )
+    return out
+
+
+def execute(records: list[TrialRecord], simulator: boundary.Simulator) -> list[TrialRecord]:
+    """The records with the simulated code of every execution; abandoned trials keep code 0."""
+    executed = [i for i, r in enumerate(records) if r.view]
+    out = list(records)
+    if executed:
+        errors = np.array([records[i].true_error for i in executed])
+        for i, code in zip(executed, boundary.run_batches(simulator, errors), strict=True):
+            out[i] = dataclasses.replace(records[i], code=int(code))
+    return out

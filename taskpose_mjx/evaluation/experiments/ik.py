@@ -18,7 +18,6 @@ and writes `results/table_ik.csv` (the grasp table's columns), `table_ik.md` (ne
 numbers) and `trials_ik.csv`; `taskpose-evaluate task=ik` runs it (`conf/experiment/ik.yaml`).
 """
 
-import csv
 import dataclasses
 import math
 import time
@@ -27,27 +26,22 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from taskpose_mjx.config import from_dict
 from taskpose_mjx.core.acceptance_map import open_acceptance
 from taskpose_mjx.core.grid import ErrorGrid
-from taskpose_mjx.evaluation import policies, trials
-from taskpose_mjx.evaluation.experiments.grasp import (
-    CSV_COLUMNS,
-    METHODS,
-    PolicyConfig,
-    Row,
-    TrialRecord,
-)
-from taskpose_mjx.outcomes import Outcome
-from taskpose_mjx.sim import boundary, objects
+from taskpose_mjx.evaluation import policies, reports, trials
+from taskpose_mjx.evaluation.experiments import decide, execute
+from taskpose_mjx.evaluation.policies import METHODS
+from taskpose_mjx.evaluation.reports import Results, TrialRecord, tally
+from taskpose_mjx.sim import objects
 from taskpose_mjx.sim.sweep import run_sweep
 from taskpose_mjx.sim.tasks import ik
 
 # The seed paper's IK experiment (50 trials per method): successes, failures.
 PAPER = {"Ours": (48, 0), "GU": (44, 3), "VC": (45, 4), "BE": (45, 4)}
 _P8 = math.pi / 8
+TRIAL_COLUMNS = ("method", "object", "trial", "view", "code", "scores", "true_error")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,7 +82,7 @@ class IkExperimentConfig:
     Attributes:
       objects: objects, each with its own IK acceptance map.
       trials: trials per object.
-      seed: trial `k` of object `i` uses `(seed, i, k)`.
+      seed: trial `k` of object `i` uses the entropy `(seed, i, k)`.
       approach: the tracker during the approach.
       policy: the policies' thresholds (as in the grasp experiment).
       grid: the maps' grid: the default IK grid's translation (+-30 cm at 10 cm, tz +-10 cm), rx and
@@ -105,37 +99,12 @@ class IkExperimentConfig:
     trials: int = 10
     seed: int = 0
     approach: ApproachConfig = ApproachConfig()
-    policy: PolicyConfig = PolicyConfig()
+    policy: policies.PolicyConfig = policies.PolicyConfig()
     grid: ErrorGrid = ErrorGrid((0.3, 0.3, 0.1), 0.1, (_P8, _P8, math.pi), _P8)
     batch_size: int = 1024
     maps_dir: str = "maps/ik_experiment"
     results_dir: str = "results"
     progress: bool = True
-
-
-def _pose(e: np.ndarray) -> np.ndarray:
-    """Poses (..., 4, 4) of error 6-vectors, in float64 numpy."""
-    e = np.asarray(e, np.float64)
-    T = np.zeros(e.shape[:-1] + (4, 4))
-    T[..., :3, :3] = (
-        Rotation.from_euler("xyz", e.reshape(-1, 6)[:, 3:])
-        .as_matrix()
-        .reshape(e.shape[:-1] + (3, 3))
-    )
-    T[..., :3, 3], T[..., 3, 3] = e[..., :3], 1.0
-    return T
-
-
-def _about_axis(theta: np.ndarray, axis_xy: tuple[float, float]) -> np.ndarray:
-    """Rotations (..., 4, 4) by `theta` about the vertical axis through `axis_xy`."""
-    theta = np.asarray(theta, np.float64)
-    a = np.array([axis_xy[0], axis_xy[1], 0.0])
-    c, s = np.cos(theta), np.sin(theta)
-    T = np.zeros(theta.shape + (4, 4))
-    T[..., 0, 0], T[..., 0, 1], T[..., 1, 0], T[..., 1, 1] = c, -s, s, c
-    T[..., 2, 2] = T[..., 3, 3] = 1.0
-    T[..., :3, 3] = a - T[..., :3, :3] @ a
-    return T
 
 
 def make_approach(object_name: str, seed: tuple[int, ...], cfg: ApproachConfig) -> trials.Trial:
@@ -155,7 +124,7 @@ def make_approach(object_name: str, seed: tuple[int, ...], cfg: ApproachConfig) 
         sigma = per_m * d
         z = cfg.drift_correlation * z + math.sqrt(1 - cfg.drift_correlation**2) * rng.normal(size=6)
         resolved |= sym.kind != "ring" and rng.random() < cfg.resolve_rate * cfg.end / d
-        centre = np.linalg.inv(_pose(sigma * z))
+        centre = np.linalg.inv(trials.error_pose(sigma * z))
         n = cfg.samples
         if resolved:
             offsets, est = np.zeros(n), 0.0
@@ -168,25 +137,27 @@ def make_approach(object_name: str, seed: tuple[int, ...], cfg: ApproachConfig) 
         else:
             lo, hi = (window, window + math.pi) if sym.kind == "arc" else (-math.pi, math.pi)
             offsets, est = rng.uniform(lo, hi, n), rng.uniform(lo, hi)
-        samples = centre @ _about_axis(offsets, sym.axis_xy)
-        samples = samples @ _pose(sigma * rng.normal(size=(n, 6)))
+        samples = centre @ trials.about_axis(offsets, sym.axis_xy)
+        samples = samples @ trials.error_pose(sigma * rng.normal(size=(n, 6)))
         weights = np.exp(cfg.weight_jitter * rng.normal(size=n))
-        estimate = centre @ _about_axis(np.asarray(est), sym.axis_xy)
+        estimate = centre @ trials.about_axis(np.asarray(est), sym.axis_xy)
         visible = float(rng.uniform(*cfg.visible))
         views.append(trials.View(estimate, samples, weights, visible, bool(resolved), False))
     return trials.Trial(object_name, 0.0, tuple(seed), np.eye(4), tuple(views))
 
 
-def run(config: IkExperimentConfig) -> tuple[list[Row], list[TrialRecord], dict[str, float]]:
+def run(config: IkExperimentConfig) -> Results:
     """Runs the experiment and, when `config.results_dir` is set, writes its tables.
 
     Returns:
-      The table rows (per method and object, then per method over all objects), every trial
-      record, and wall times (s) of each object's sweep and evaluation.
+      The results: the table rows (per method and object, then per method over all objects),
+      every trial record, and wall times (s) of each object's sweep and evaluation.
     """
+    start = time.perf_counter()
     methods = config.policy.build()
     records: list[TrialRecord] = []
     timings: dict[str, float] = {}
+    sweeps: dict[str, str] = {}
     for index, name in enumerate(config.objects):
         cfg = ik.default_config(name)
         cfg = dataclasses.replace(
@@ -195,94 +166,41 @@ def run(config: IkExperimentConfig) -> tuple[list[Row], list[TrialRecord], dict[
         sim = ik.make_simulator(cfg)
         t0 = time.perf_counter()
         store = Path(config.maps_dir) / f"{name}.zarr"
-        run_sweep(store, config.grid, sim, progress=config.progress)
+        sweeps[name] = run_sweep(store, config.grid, sim, progress=config.progress).line()
         timings[f"sweep/{name}"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        acceptance = open_acceptance(store).acceptance()
-        pending = []
+        acceptance = open_acceptance(store).acceptance(config.policy.count_unstable)
+        decided = []
         for k in range(config.trials):
-            trial = make_approach(name, (config.seed, index, k), config.approach)
-            for method, policy in methods.items():
-                pending.append(_decide(trial, method, policy, acceptance, config, (index, k)))
-        records += _execute(pending, sim)
+            entropy = (config.seed, index, k)
+            trial = make_approach(name, entropy, config.approach)
+            decided += decide(trial, methods, acceptance, config.grid, entropy, k)
+        records += execute(decided, sim)
         timings[f"evaluate/{name}"] = time.perf_counter() - t0
-    rows = _rows(records, config.objects)
+    timings["total"] = time.perf_counter() - start
+    results = Results(tally(records, config.objects), tuple(records), timings, sweeps)
     if config.results_dir:
-        write_results(rows, records, config.results_dir)
-    return rows, records, timings
+        write_results(results, config.results_dir)
+    return results
 
 
-def _decide(trial, method, policy, acceptance, config, ids) -> dict:
-    scores, view = [], 0
-    for v, obs in enumerate(trial.views):
-        seed = int(np.random.SeedSequence((config.seed, *ids, v)).generate_state(1)[0])
-        context = policies.Context(obs.visible_fraction, acceptance, config.grid, seed)
-        score = policy.score(obs.estimate, obs.samples, obs.weights, context)
-        scores.append(float(score))
-        if score >= policy.threshold:
-            view = v + 1
-            break
-    error = trial.true_error(view - 1) if view else np.zeros(6)
-    return dict(
-        method=method,
-        object=trial.object_name,
-        trial=ids[1],
-        occlusion=0.0,
-        view=view,
-        scores=tuple(scores),
-        true_error=tuple(float(e) for e in error),
-    )
-
-
-def _execute(pending: list[dict], sim: boundary.Simulator) -> list[TrialRecord]:
-    executed = [p for p in pending if p["view"]]
-    codes: list[int] = []
-    if executed:
-        errors = np.array([p["true_error"] for p in executed])
-        codes = boundary.run_batches(sim, errors).tolist()
-    by_id = {id(p): c for p, c in zip(executed, codes, strict=True)}
-    return [TrialRecord(code=int(by_id.get(id(p), 0)), **p) for p in pending]
-
-
-def _rows(records: list[TrialRecord], names: tuple[str, ...]) -> list[Row]:
-    rows = []
-    for scope in (*names, "all"):
-        for method in METHODS:
-            rs = [r for r in records if r.method == method and scope in ("all", r.object)]
-            done = [r for r in rs if r.view]
-            ok = sum(r.code == Outcome.SUCCESS for r in done)
-            views = float(np.mean([r.view for r in done])) if done else float("nan")
-            rows.append(Row(method, scope, len(rs), len(done), ok, 0, len(done) - ok, views))
-    return rows
-
-
-def write_results(rows: list[Row], records: list[TrialRecord], out_dir: str | Path) -> None:
+def write_results(results: Results, out_dir: str | Path) -> None:
     """Writes `table_ik.csv`, `table_ik.md` and `trials_ik.csv` into `out_dir` (created)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / "table_ik.csv", "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(CSV_COLUMNS)
-        for r in rows:
-            writer.writerow([*(getattr(r, c) for c in CSV_COLUMNS[:-1]), f"{r.avg_views:.2f}"])
-    with open(out / "trials_ik.csv", "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["method", "object", "trial", "view", "code", "scores", "true_error"])
-        for r in records:
-            scores = " ".join(f"{s:.3g}" for s in r.scores)
-            error = " ".join(f"{e:.3g}" for e in r.true_error)
-            writer.writerow([r.method, r.object, r.trial, r.view, r.code, scores, error])
-    (out / "table_ik.md").write_text(markdown_table(rows))
+    reports.write_table(results.rows, out / "table_ik.csv")
+    reports.write_trials(results.records, out / "trials_ik.csv", TRIAL_COLUMNS)
+    (out / "table_ik.md").write_text(markdown_table(results))
 
 
-def markdown_table(rows: list[Row]) -> str:
+def markdown_table(results: Results) -> str:
     """The totals per method next to the paper's numbers."""
     lines = [
         "| Method | Successes | Failures | Abandoned | Avg frames | Paper S | Paper F |",
         "|---|---:|---:|---:|---:|---:|---:|",
     ]
     for method in METHODS:
-        t = next(r for r in rows if r.method == method and r.object == "all")
+        t = results.row(method)
         s, f = PAPER[method]
         lines.append(
             f"| {method} | {t.successes} | {t.failures} | {t.trials - t.attempts} | "
@@ -306,6 +224,6 @@ def config_from_dict(d: Mapping[str, Any]) -> IkExperimentConfig:
     return from_dict(IkExperimentConfig, d, "experiment")
 
 
-def report(results: tuple[list[Row], list[TrialRecord], dict[str, float]]) -> str:
+def report(results: Results) -> str:
     """What `taskpose-evaluate task=ik` prints: the table of `markdown_table`."""
-    return markdown_table(results[0])
+    return markdown_table(results)

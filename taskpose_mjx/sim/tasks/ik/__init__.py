@@ -333,6 +333,13 @@ def make_simulator(cfg: IkConfig) -> boundary.VmapSimulator:
     )
 
 
+def render(cfg: IkConfig, error, out_dir, width: int, height: int):
+    """The cell's base pose among its planar neighbours (`taskpose-render task=ik`)."""
+    from taskpose_mjx.sim.render import render_base_poses
+
+    return render_base_poses(cfg, error, out_dir, width=width, height=height)
+
+
 TASK = tasks.Task(
     name="ik",
     config_type=IkConfig,
@@ -340,4 +347,5 @@ TASK = tasks.Task(
     config_from_dict=config_from_dict,
     make_simulator=make_simulator,
     experiment="taskpose_mjx.evaluation.experiments.ik",
+    render=render,
 )
