@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.sim import grippers, objects
 from taskpose_mjx.sim.scenes import grasp as scene
 from taskpose_mjx.sim.scenes.grasp import GripperConfig, SimConfig
@@ -139,11 +140,41 @@ def test_bad_gripper_values_raise():
         GripperConfig(grip_force=0.0)
 
 
-def test_auto_impl_is_resolved_in_the_config():
-    """The store's hash and attributes must name the MJX implementation that ran, not `auto`."""
+def test_auto_impl_is_resolved_where_the_simulator_is_made(tmp_path, monkeypatch):
+    """The config keeps `auto`; the simulator, its metadata and the store's hash name the MJX
+    implementation that runs, so that jax and warp never resume each other's maps."""
+    import dataclasses
+
     import jax
 
-    sim = scene.SimConfig(backend="mjx", impl="auto")
-    want = "jax" if jax.default_backend() != "gpu" else sim.impl
-    assert sim.impl == want and sim.impl in ("jax", "warp")
-    assert scene.SimConfig(backend="native", impl="auto").impl == "auto"
+    from taskpose_mjx.core import acceptance_map
+    from taskpose_mjx.sim.sweep import outcome_config
+    from taskpose_mjx.sim.tasks import grasp, grasp_mjx
+
+    assert SimConfig(impl="auto").impl == "auto"
+    auto = grasp.default_config("cracker_box")
+    assert auto.sim.backend == "mjx" and auto.sim.impl == "auto"
+
+    def with_impl(impl):
+        return dataclasses.replace(auto, sim=dataclasses.replace(auto.sim, impl=impl))
+
+    here = "jax" if jax.default_backend() != "gpu" else grasp_mjx.resolve_impl("auto")
+    assert grasp.resolve_config(auto) == with_impl(here)
+    sim = grasp.make_simulator(
+        dataclasses.replace(auto, sim=dataclasses.replace(auto.sim, batch_size=2))
+    )
+    assert sim.config.sim.impl == here and sim.metadata()["sim"]["impl"] == here
+    native = dataclasses.replace(auto, sim=dataclasses.replace(auto.sim, backend="native"))
+    assert grasp.resolve_config(native) is native  # impl means nothing natively
+
+    grid = ErrorGrid((0.0, 0.0, 0.0), 0.01, (0.0, 0.0, 0.0), 0.1)
+    store = tmp_path / "m.zarr"
+    jax_config = outcome_config(grid, grasp.resolve_config(with_impl("jax")))
+    acceptance_map.create_or_resume(store, grid, jax_config, {})
+    assert acceptance_map.check_resumable(store, outcome_config(grid, grasp.resolve_config(auto)))
+    # On a machine where auto picks warp, the same config is refused by the jax store.
+    monkeypatch.setattr(grasp_mjx, "resolve_impl", lambda impl: "warp")
+    warp_config = outcome_config(grid, grasp.resolve_config(auto))
+    assert warp_config["task"]["sim"]["impl"] == "warp"
+    with pytest.raises(acceptance_map.AcceptanceMapError, match=r"sim\.impl: \"jax\" -> \"warp\""):
+        acceptance_map.check_resumable(store, warp_config)

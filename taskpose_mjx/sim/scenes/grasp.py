@@ -75,8 +75,8 @@ class SimConfig:
 
     Attributes:
         backend: `mjx` (vmapped JAX) or `native` (MuJoCo C over a process pool).
-        impl: MJX implementation: `auto` (warp on an NVIDIA GPU when mujoco_warp imports, else jax),
-            `jax` or `warp`.
+        impl: MJX implementation: `auto` (warp on an NVIDIA GPU when mujoco_warp imports, else jax,
+            decided where the simulator is made: `grasp.resolve_config`), `jax` or `warp`.
         batch_size: errors per device call (MJX) or per pool dispatch (native).
         workers: native process pool size; 0 means one per CPU core.
         timestep: physics step (s).
@@ -137,25 +137,6 @@ class SimConfig:
         if self.contact_timeconst < 2 * self.timestep:
             # MuJoCo silently raises a solref time constant below two steps to two steps.
             raise ValueError("sim.contact_timeconst must be at least twice sim.timestep")
-        if self.backend == "mjx":
-            # Resolved here, so that the store's config hash and attributes name the physics that
-            # ran: warp and jax do not agree on every cell, and must not resume each other's maps.
-            object.__setattr__(self, "impl", resolve_impl(self.impl))
-
-
-def resolve_impl(impl: str) -> str:
-    """`auto` -> `warp` on an NVIDIA GPU when mujoco_warp imports, else `jax`; others unchanged."""
-    if impl != "auto":
-        return impl
-    import jax
-
-    if jax.default_backend() != "gpu":
-        return "jax"
-    try:
-        import mujoco_warp  # noqa: F401
-    except ImportError:
-        return "jax"
-    return "warp"
 
 
 @dataclass(frozen=True)

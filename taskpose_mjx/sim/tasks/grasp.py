@@ -330,13 +330,27 @@ def metadata(cfg: GraspConfig, obj: objects.ObjectModel) -> dict:
     return tasks.store_metadata(cfg, obj.mesh_hash, obj.T_og)
 
 
+def resolve_config(cfg: GraspConfig) -> GraspConfig:
+    """The config with its MJX implementation decided: `auto` becomes `warp` or `jax`.
+
+    This is what a simulator runs and what a store's hash covers, so that warp and jax (which do
+    not agree on every cell) never resume each other's maps. Native configs are unchanged.
+    """
+    if cfg.sim.backend != "mjx" or cfg.sim.impl != "auto":
+        return cfg
+    from taskpose_mjx.sim.tasks.grasp_mjx import resolve_impl
+
+    return dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, impl=resolve_impl("auto")))
+
+
 def make_simulator(cfg: GraspConfig, obj: objects.ObjectModel | None = None):
     """The batch simulator of `cfg.sim.backend`: MJX (`grasp_mjx`) or native (`grasp_native`).
 
     Args:
-        cfg: the grasp config.
+        cfg: the grasp config; `resolve_config` decides its MJX implementation.
         obj: the loaded object; by default `objects.load_object(cfg.object)`.
     """
+    cfg = resolve_config(cfg)
     obj = obj if obj is not None else objects.load_object(cfg.object)
     if cfg.sim.backend == "mjx":
         from taskpose_mjx.sim.tasks import grasp_mjx as backend
@@ -358,6 +372,7 @@ TASK = tasks.Task(
     default_config=default_config,
     config_from_dict=config_from_dict,
     make_simulator=make_simulator,
+    resolve_config=resolve_config,
     experiment="taskpose_mjx.evaluation.experiments.grasp",
     render=render,
 )

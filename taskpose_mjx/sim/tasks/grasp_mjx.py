@@ -20,6 +20,21 @@ from taskpose_mjx.sim.tasks.grasp import GraspConfig, Measures, RolloutParams
 jax.tree_util.register_dataclass(RolloutParams)
 
 
+def resolve_impl(impl: str) -> str:
+    """`auto` -> `warp` on an NVIDIA GPU when mujoco_warp imports, else `jax`; others unchanged."""
+    if impl != "auto":
+        return impl
+    import jax
+
+    if jax.default_backend() != "gpu":
+        return "jax"
+    try:
+        import mujoco_warp  # noqa: F401
+    except ImportError:
+        return "jax"
+    return "warp"
+
+
 def device_params(params: RolloutParams) -> RolloutParams:
     """The params with float32 device arrays, as the rollout traces them."""
     return jax.tree.map(lambda x: jp.asarray(x, jp.float32), params)
@@ -151,7 +166,7 @@ def make_simulator(cfg: GraspConfig, obj: objects.ObjectModel) -> boundary.VmapS
     """`jax.jit(jax.vmap(rollout))` over batches of `cfg.sim.batch_size` on the default device.
 
     Args:
-        cfg: the grasp config, `sim.backend` mjx.
+        cfg: the grasp config, `sim.backend` mjx and `sim.impl` resolved (`grasp.resolve_config`).
         obj: the loaded object.
     """
     m = build_model(obj, cfg.gripper, cfg.sim)
