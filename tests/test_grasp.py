@@ -8,6 +8,8 @@ import dataclasses
 import importlib.resources
 import json
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import jax.numpy as jp
@@ -75,29 +77,59 @@ def test_config_from_dict_is_strict(d, match):
         grasp.config_from_dict(d)
 
 
-def test_tool_pose_is_inverse_error_times_grasp():
+@pytest.mark.parametrize("backend", ["mjx", "native"])
+def test_tool_pose_is_inverse_error_times_grasp(backend):
+    """Both tool poses (float32 JAX for MJX, float64 numpy for native) against numpy matrices."""
     cfg = grasp.default_config("cracker_box")
     obj = objects.load_object(cfg.object)
     m = scene.build_model(obj, cfg.gripper, cfg.sim)
     t_og = np.eye(4)
     t_og[:3, :3] = Rotation.from_euler("xyz", [np.pi, 0.2, np.pi / 2]).as_matrix()
     t_og[:3, 3] = [0.01, -0.02, 0.19]
-    params = grasp_mjx.device_params(grasp.rollout_params(cfg, m, t_og, "jax"))
+    params = grasp.rollout_params(cfg, m, t_og, "jax")
     t_wo = np.asarray(params.T_wo, float)
     np.testing.assert_allclose(t_wo, np.eye(4), atol=1e-3)  # the box rests where it was built
     rng = np.random.default_rng(1)
     errors = np.concatenate([rng.uniform(-0.05, 0.05, (20, 3)), rng.uniform(-3, 3, (20, 3))], 1)
-    pos, quat, rot = (np.asarray(a, float) for a in grasp_mjx.tool_pose(errors, params))
+    if backend == "mjx":
+        poses, atol = grasp_mjx.tool_pose(errors, grasp_mjx.device_params(params)), 1e-5
+    else:
+        poses, atol = grasp_native.tool_poses(errors, params), 1e-12
+    pos, quat, rot = (np.asarray(a, float) for a in poses)
     for e, p, q, r in zip(errors, pos, quat, rot, strict=True):
         eps = np.eye(4)
         eps[:3, :3] = Rotation.from_euler("xyz", e[3:]).as_matrix()
         eps[:3, 3] = e[:3]
         want = t_wo @ np.linalg.inv(eps) @ t_og
-        np.testing.assert_allclose(p, want[:3, 3], atol=1e-6)
-        np.testing.assert_allclose(r, want[:3, :3], atol=1e-5)
+        np.testing.assert_allclose(p, want[:3, 3], atol=atol / 10)
+        np.testing.assert_allclose(r, want[:3, :3], atol=atol)
         from_quat = np.zeros(9)
         mujoco.mju_quat2Mat(from_quat, q / np.linalg.norm(q))
-        np.testing.assert_allclose(from_quat.reshape(3, 3), want[:3, :3], atol=1e-5)
+        np.testing.assert_allclose(from_quat.reshape(3, 3), want[:3, :3], atol=atol)
+
+
+def test_native_pool_runs_without_jax():
+    """The native reference path imports no JAX: neither the parent that dispatches (tool poses,
+    params in numpy) nor a pool worker that simulates."""
+    code = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import dataclasses
+import numpy as np
+import pool_probe
+from taskpose_mjx.sim.tasks import grasp
+cfg = grasp.default_config("cracker_box")
+cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, backend="native", workers=1, batch_size=2))
+sim = grasp.make_simulator(cfg)
+errors = np.array([[0.0] * 6, [0.02, 0, 0, 0, 0, 0]])
+print(sim.dispatch(errors)().tolist(), "jax" in sys.modules, sim.submit(pool_probe.jax_imported).result())
+sim.close()
+"""
+    here = str(Path(__file__).parent)
+    proc = subprocess.run([sys.executable, "-c", code, here], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    # Codes of the boundary test below; then: JAX in the parent, JAX in the worker.
+    assert proc.stdout.split() == ["[2,", "1]", "False", "False"], proc.stdout
 
 
 def test_schedule_approaches_closes_lifts_and_holds():

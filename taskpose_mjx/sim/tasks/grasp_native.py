@@ -3,14 +3,14 @@
 The reference physics for the MJX rollout (`grasp_mjx.py`) and the fast path on machines without a
 GPU. It uses the same scene, the same schedule, the same tool poses and the same `classify`; only
 the stepping differs (`mujoco.mj_step` in a Python loop). `make_simulator` runs it on a process
-pool (`boundary.PoolSimulator`), each worker building the scene once.
+pool (`boundary.PoolSimulator`), each worker building the scene once. Nothing here imports JAX.
 """
 
-import dataclasses
 from collections.abc import Callable
 
 import mujoco
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from taskpose_mjx.sim import boundary, objects
 from taskpose_mjx.sim.scenes.grasp import build_model
@@ -21,30 +21,31 @@ StepCallback = Callable[[int, mujoco.MjData], None]
 
 
 def native_params(cfg: GraspConfig, m: mujoco.MjModel, T_og: np.ndarray) -> RolloutParams:
-    """`grasp.rollout_params` for the native rollout.
-
-    The arrays pass through float32, as the MJX rollout sees them.
-    """
-    params = grasp.rollout_params(cfg, m, T_og, "jax")
-    arrays = ("T_og", "q_og", "back", "lift", "grip", "corners", "object_qpos", "T_wo")
-    rounded = {
-        f: np.asarray(np.asarray(getattr(params, f), np.float32), np.float64) for f in arrays
-    }
-    return dataclasses.replace(params, **rounded)
+    """`grasp.rollout_params` for the native rollout (float64 throughout)."""
+    return grasp.rollout_params(cfg, m, T_og, "jax")
 
 
 def tool_poses(errors: np.ndarray, params: RolloutParams) -> tuple[np.ndarray, ...]:
-    """Batched tool poses as float64 numpy: positions (n, 3), quaternions (n, 4), rotations.
+    """The perturbed grasp poses in the world, `T_wo @ inv(pose_from_error(error)) @ T_og`.
 
-    Computed as the MJX rollout computes them, in float32 JAX on the CPU.
+    The float64 counterpart of `grasp_mjx.tool_pose` (a test checks that they agree).
+
+    Args:
+        errors: (n, 6) errors (tx, ty, tz, rx, ry, rz).
+        params: `native_params(...)`.
+
+    Returns:
+        Positions (n, 3), quaternions (n, 4) (w, x, y, z) and rotations (n, 3, 3).
     """
-    import jax
-
-    from taskpose_mjx.sim.tasks import grasp_mjx
-
-    with jax.default_device(jax.devices("cpu")[0]):
-        out = grasp_mjx.tool_pose(np.asarray(errors, np.float32), grasp_mjx.device_params(params))
-    return tuple(np.asarray(a, np.float64) for a in out)
+    errors = np.asarray(errors, np.float64).reshape(-1, 6)
+    inv_e = Rotation.from_euler("xyz", errors[:, 3:]).inv()
+    r_wo = Rotation.from_quat(params.object_qpos[3:], scalar_first=True)
+    r_og = Rotation.from_quat(params.q_og, scalar_first=True)
+    r = r_wo * inv_e * r_og
+    # inv(E) @ T_og translates by R_E^T (p_og - t_E); T_wo then moves that into the world.
+    p_o = inv_e.apply(params.T_og[:3, 3] - errors[:, :3])
+    pos = p_o @ params.T_wo[:3, :3].T + params.T_wo[:3, 3]
+    return pos, r.as_quat(scalar_first=True), r.as_matrix()
 
 
 def rollout(
@@ -134,11 +135,8 @@ def run_cells(
 
 
 def _start_worker(cfg: GraspConfig, obj: objects.ObjectModel) -> tuple:
-    # A worker needs JAX only to build its params: on a GPU host, sixteen workers each opening a
-    # CUDA client took the GPU's memory and ran the pool at 20 K env-steps/s on 16 cores.
-    import jax
-
-    jax.config.update("jax_platforms", "cpu")
+    # No JAX in a worker (a test checks): on a GPU host, sixteen workers each opening a CUDA client
+    # took the GPU's memory and ran the pool at 20 K env-steps/s on 16 cores.
     m = build_model(obj, cfg.gripper, cfg.sim)
     return m, mujoco.MjData(m), native_params(cfg, m, obj.T_og)
 
