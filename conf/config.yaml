@@ -8,7 +8,7 @@ defaults:
   - object: cracker_box
   - gripper: 2f85
   - grid: ${task}  # the grid group holds one default grid per task
-  - sim: mjx
+  - sim: ${task}  # the task's own simulation node: sim/grasp.yaml (MJX), sim/ik.yaml
   - override hydra/job_logging: stdout  # log to the terminal, never a file in the cwd
   - _self_
 

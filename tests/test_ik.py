@@ -1,6 +1,7 @@
 """Tests of the IK task: FK against native MuJoCo, DLS against the closed-form UR5e IK, outcomes."""
 
 import dataclasses
+import importlib.resources
 import subprocess
 import sys
 
@@ -9,6 +10,7 @@ import jax.numpy as jp
 import mujoco
 import numpy as np
 import pytest
+import yaml
 from scipy.spatial.transform import Rotation
 
 from taskpose_mjx import open_acceptance
@@ -172,16 +174,20 @@ def test_links_collide_with_the_table_and_the_base(params):
         assert bool(collision.links_collide(base, frames, params)) == expected, q
 
 
-def test_config_from_dict_accepts_the_grasp_sim_node_and_refuses_typos():
+def test_config_from_dict_takes_the_ik_sim_node_and_refuses_others():
     obj = dataclasses.asdict(ik.default_config("mug").object)
-    grasp_sim = {"backend": "mjx", "impl": "auto", "batch_size": 64, "timestep": 0.004}
-    cfg = ik.config_from_dict({"task": {}, "object": obj, "gripper": {}, "sim": grasp_sim})
-    assert cfg.sim == ik.SimConfig(batch_size=64)
+    ik_sim = yaml.safe_load(
+        (importlib.resources.files("taskpose_mjx.conf") / "sim" / "ik.yaml").read_text()
+    )
+    cfg = ik.config_from_dict({"task": {}, "object": obj, "gripper": {}, "sim": ik_sim})
+    assert cfg == ik.default_config("mug") and cfg.sim.backend == "jax"
+    assert ik.config_from_dict({"object": obj, "sim": {"batch_size": 64}}).sim.batch_size == 64
     with pytest.raises(ValueError, match="restrats"):
         ik.config_from_dict({"task": {"restrats": 4}, "object": obj})
-    with pytest.raises(ValueError, match="timestpe"):
-        ik.config_from_dict({"object": obj, "sim": {"timestpe": 0.1}})
-    with pytest.raises(ValueError, match="mjx"):
+    grasp_sim = {"backend": "mjx", "impl": "auto", "batch_size": 64, "timestep": 0.004}
+    with pytest.raises(ValueError, match=r"unknown sim config keys: \['impl', 'timestep'\]"):
+        ik.config_from_dict({"object": obj, "sim": grasp_sim})
+    with pytest.raises(ValueError, match="kinematics in JAX: sim.backend must be 'jax'"):
         ik.config_from_dict({"object": obj, "sim": {"backend": "native"}})
 
 

@@ -1,5 +1,4 @@
-# IK (task=ik): kinematics in JAX, jax.jit(jax.vmap(rollout)) over fixed batches. The grasp's
-# sim=mjx node is accepted too (its physics keys are validated, then unused).
-backend: mjx
-impl: jax
+# IK (task=ik, which selects this node): kinematics in JAX, jax.jit(jax.vmap(rollout)) over fixed
+# batches on the default device; no MJX and no physics options.
+backend: jax
 batch_size: 1024

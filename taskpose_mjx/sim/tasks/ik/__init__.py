@@ -105,24 +105,19 @@ class SimConfig:
     """How the IK runs.
 
     Attributes:
-        backend: `mjx`, the only one (kinematics in JAX on the default device).
-        impl: `auto` or `jax` (accepted so that the grasp's sim node parses); both run the same JAX
-            kinematics.
+        backend: `jax`, the only one: the kinematics are JAX code on the default device (no MJX
+            and no physics: `conf/sim/ik.yaml`, which `task=ik` selects).
         batch_size: cells per device call.
     """
 
-    backend: str = "mjx"
-    impl: str = "jax"
+    backend: str = "jax"
     batch_size: int = 1024
 
     def __post_init__(self):
-        if self.backend != "mjx":
+        if self.backend != "jax":
             raise ValueError(
-                f"task=ik runs on MJX only: sim.backend must be 'mjx', got {self.backend!r}"
-            )
-        if self.impl not in ("auto", "jax"):
-            raise ValueError(
-                f"task=ik runs its kinematics in JAX (impl auto or jax), got sim.impl={self.impl!r}"
+                "task=ik computes its kinematics in JAX: sim.backend must be 'jax' (sim=ik), "
+                f"got {self.backend!r}"
             )
         if int(self.batch_size) < 1:
             raise ValueError(f"sim.batch_size must be at least 1, got {self.batch_size}")
@@ -177,9 +172,8 @@ def default_config(object_name: str = "mug") -> IkConfig:
 def config_from_dict(d: Mapping[str, Any]) -> IkConfig:
     """Builds an `IkConfig` from plain mappings (e.g. a resolved Hydra config).
 
-    The `sim` node may be the IK one (`conf/sim/ik.yaml`: backend, impl, batch_size) or a grasp
-    physics node (`conf/sim/mjx.yaml`, what `taskpose-sweep task=ik` selects by default): its physics
-    keys are validated as the grasp's and then dropped, since kinematics have no use for them.
+    The `sim` node is the IK one (`conf/sim/ik.yaml`); a grasp physics node (`sim=mjx`,
+    `sim=native`) is refused, naming the keys the IK task does not have.
 
     Args:
         d: keys `task`, `object`, `gripper`, `sim`; `object` is required, a missing other section
@@ -192,19 +186,11 @@ def config_from_dict(d: Mapping[str, Any]) -> IkConfig:
         ValueError: on an unknown key (named in the message), a missing `object`, or a bad value.
     """
     check_task_sections(d, "ik")
-    sim = dict(d.get("sim", {}))
-    ik_keys = {f.name for f in dataclasses.fields(SimConfig)}
-    if set(sim) - ik_keys:
-        physics = grasp_scene.SimConfig  # validates the grasp node's keys and values
-        from_dict(physics, {k: v for k, v in sim.items() if k != "impl"}, "sim")
-        if sim.get("impl") == "auto":
-            sim["impl"] = "jax"
-        sim = {k: v for k, v in sim.items() if k in ik_keys}
     return IkConfig(
         task=from_dict(TaskConfig, d.get("task", {}), "task"),
         object=objects.config_from_dict(d["object"]),
         gripper=from_dict(grasp_scene.GripperConfig, d.get("gripper", {}), "gripper"),
-        sim=from_dict(SimConfig, sim, "sim"),
+        sim=from_dict(SimConfig, d.get("sim", {}), "sim"),
     )
 
 
