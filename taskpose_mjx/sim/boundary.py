@@ -18,6 +18,7 @@ not start JAX (on a GPU host each worker would open a CUDA client).
 """
 
 import concurrent.futures
+import functools
 import math
 import multiprocessing
 import os
@@ -120,14 +121,12 @@ class VmapSimulator:
         config: Any,
         metadata: dict,
     ):
-        import jax  # here, not at the top: pool workers import this module
-
         self.batch_size = int(batch_size)
         self.steps_per_cell = int(steps_per_cell)
         self.config = config
         self._model = model
         self._metadata = metadata
-        self._cells = jax.jit(jax.vmap(cell, in_axes=(None, 0)))
+        self._cells = _batched(cell)
 
     def dispatch(self, errors: np.ndarray) -> Thunk:
         """Starts (batch_size, 6) errors on the device; the thunk blocks and gives uint8 codes."""
@@ -142,6 +141,15 @@ class VmapSimulator:
 
     def close(self) -> None:
         pass
+
+
+@functools.cache
+def _batched(cell: Callable[[Any, Any], Any]) -> Callable[[Any, Any], Any]:
+    # One jitted function per cell function: simulators of the same task (other objects, other
+    # draws) reuse its compilations wherever their models' static fields agree.
+    import jax  # here, not at the top: pool workers import this module
+
+    return jax.jit(jax.vmap(cell, in_axes=(None, 0)))
 
 
 _WORKER_STATE: Any = None  # what `init` built in this pool process

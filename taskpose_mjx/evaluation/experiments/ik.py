@@ -31,7 +31,7 @@ from taskpose_mjx.config import from_dict
 from taskpose_mjx.core.acceptance_map import open_acceptance
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.evaluation import policies, reports, trials
-from taskpose_mjx.evaluation.experiments import decide, execute
+from taskpose_mjx.evaluation.experiments import decide, execute, trial_seed
 from taskpose_mjx.evaluation.policies import METHODS
 from taskpose_mjx.evaluation.reports import Results, TrialRecord, tally
 from taskpose_mjx.sim import objects
@@ -82,7 +82,8 @@ class IkExperimentConfig:
     Attributes:
       objects: objects, each with its own IK acceptance map.
       trials: trials per object.
-      seed: trial `k` of object `i` uses the entropy `(seed, i, k)`.
+      seed: the experiment's seed; trial `k` of an object uses `trial_seed(seed, object, k)`,
+        so an object's trials do not depend on which other objects a run includes.
       approach: the tracker during the approach.
       policy: the policies' thresholds (as in the grasp experiment).
       grid: the maps' grid: the default IK grid's translation (+-30 cm at 10 cm, tz +-10 cm), rx and
@@ -158,7 +159,7 @@ def run(config: IkExperimentConfig) -> Results:
     records: list[TrialRecord] = []
     timings: dict[str, float] = {}
     sweeps: dict[str, str] = {}
-    for index, name in enumerate(config.objects):
+    for name in config.objects:
         cfg = ik.default_config(name)
         cfg = dataclasses.replace(
             cfg, sim=dataclasses.replace(cfg.sim, batch_size=config.batch_size)
@@ -172,7 +173,7 @@ def run(config: IkExperimentConfig) -> Results:
         acceptance = open_acceptance(store).acceptance(config.policy.count_unstable)
         decided = []
         for k in range(config.trials):
-            entropy = (config.seed, index, k)
+            entropy = trial_seed(config.seed, name, k)
             trial = make_approach(name, entropy, config.approach)
             decided += decide(trial, methods, acceptance, config.grid, entropy, k)
         records += execute(decided, sim)
