@@ -195,18 +195,28 @@ def _sweep_app(cfg: Any) -> None:
     print(f"{job.store}: {summary.line()}")
 
 
+def render_job(d: Mapping, task_name: str) -> tuple[tasks.Task, Any, np.ndarray]:
+    """Validates a resolved `taskpose-render` config: the task, its config and the cell's error.
+
+    Raises:
+      ConfigError: on a bad key or value, or when the task has nothing to render.
+    """
+    _check_keys(d, RENDER_KEYS)
+    error = np.asarray(d["error"], dtype=float)
+    if error.shape != (6,) or not np.all(np.isfinite(error)):
+        raise ConfigError(
+            f"error must be six finite numbers (tx, ty, tz, rx, ry, rz), got {d['error']}"
+        )
+    task, task_config = _task_config(d, task_name)
+    if task.render is None:
+        raise ConfigError(f"task {task.name!r} has nothing to render; {_tasks_with('render')}")
+    return task, task_config, error
+
+
 def _render_app(cfg: Any) -> None:
     try:
         d, task_name = _resolved(cfg)
-        _check_keys(d, RENDER_KEYS)
-        error = np.asarray(d["error"], dtype=float)
-        if error.shape != (6,) or not np.all(np.isfinite(error)):
-            raise ConfigError(
-                f"error must be six finite numbers (tx, ty, tz, rx, ry, rz), got {d['error']}"
-            )
-        task, task_config = _task_config(d, task_name)
-        if task.render is None:
-            raise ConfigError(f"task {task.name!r} has nothing to render; {_tasks_with('render')}")
+        task, task_config, error = render_job(d, task_name)
     except Exception as e:  # noqa: BLE001 - any config failure becomes the one-line message
         _fail("taskpose-render", e)
     paths = task.render(

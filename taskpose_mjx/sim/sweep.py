@@ -122,11 +122,14 @@ def physics_draws(task_config: Any, randomize: RandomizeConfig) -> tuple[list[An
       randomize: how many draws of which fields.
 
     Returns:
-      `(configs, values)`: the K configs and, per draw, the JSON-safe values of the fields.
+      `(configs, values)`: the K configs and, per draw, the JSON-safe values of the fields (one
+      config and no values when the draws are not active).
 
     Raises:
       ValueError: when a field path does not name a numeric field of the config.
     """
+    if not randomize.active:  # the nominal physics only: no field need exist
+        return [task_config], [{}]
     nominal = {f: _scale_path(task_config, f, 1.0)[1] for f in randomize.fields}
     rng = np.random.default_rng(randomize.seed)
     configs, values = [task_config], [nominal]
