@@ -97,7 +97,24 @@ def run_batches(simulator: Simulator, errors: np.ndarray) -> np.ndarray:
     return np.concatenate([np.asarray(t(), np.uint8) for t in thunks])[: len(errors)]
 
 
-class VmapSimulator:
+class _Batches:
+    """What both simulators hold: the batch size, the cost of a cell, the config and the store
+    attributes."""
+
+    def __init__(self, batch_size: int, steps_per_cell: int, config: Any, metadata: dict):
+        self.batch_size = int(batch_size)
+        self.steps_per_cell = int(steps_per_cell)
+        self.config = config
+        self._metadata = metadata
+
+    def metadata(self) -> dict:
+        return self._metadata
+
+    def close(self) -> None:
+        pass
+
+
+class VmapSimulator(_Batches):
     """`jax.jit(jax.vmap(cell, in_axes=(None, 0)))` over fixed batches on the default device.
 
     Args:
@@ -121,11 +138,8 @@ class VmapSimulator:
         config: Any,
         metadata: dict,
     ):
-        self.batch_size = int(batch_size)
-        self.steps_per_cell = int(steps_per_cell)
-        self.config = config
+        super().__init__(batch_size, steps_per_cell, config, metadata)
         self._model = model
-        self._metadata = metadata
         self._cells = _batched(cell)
 
     def dispatch(self, errors: np.ndarray) -> Thunk:
@@ -135,12 +149,6 @@ class VmapSimulator:
         errors = check_batch(errors, self.batch_size)
         codes = self._cells(self._model, jp.asarray(errors, jp.float32))
         return lambda: np.asarray(codes, np.uint8)
-
-    def metadata(self) -> dict:
-        return self._metadata
-
-    def close(self) -> None:
-        pass
 
 
 @functools.cache
@@ -164,7 +172,7 @@ def _run_chunk(run: Callable[[Any, tuple], np.ndarray], chunk: tuple) -> np.ndar
     return run(_WORKER_STATE, chunk)
 
 
-class PoolSimulator:
+class PoolSimulator(_Batches):
     """A process pool; each worker builds its state once, then simulates chunks of cells.
 
     Args:
@@ -195,13 +203,10 @@ class PoolSimulator:
         config: Any,
         metadata: dict,
     ):
-        self.batch_size = int(batch_size)
-        self.steps_per_cell = int(steps_per_cell)
-        self.config = config
+        super().__init__(batch_size, steps_per_cell, config, metadata)
         self.workers = int(workers) or os.cpu_count() or 1
         self._run = run
         self._prepare = prepare if prepare is not None else (lambda errors: (errors,))
-        self._metadata = metadata
         # spawn, not fork: the parent may have JAX's threads running.
         self._pool = concurrent.futures.ProcessPoolExecutor(
             self.workers,
@@ -225,9 +230,6 @@ class PoolSimulator:
     def submit(self, fn: Callable[..., Any], *args: Any) -> concurrent.futures.Future:
         """Runs `fn(*args)` in one of the workers (e.g. to inspect a worker's state)."""
         return self._pool.submit(fn, *args)
-
-    def metadata(self) -> dict:
-        return self._metadata
 
     def close(self) -> None:
         self._pool.shutdown()

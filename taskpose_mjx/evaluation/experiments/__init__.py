@@ -1,26 +1,34 @@
 """The decision experiments, one module per task, and the steps they share.
 
-A trial shows every policy the tracker's output view by view (`decide`): a policy executes at the
-first view whose score reaches its threshold, or abandons the trial after the last. An execution's
-true error `inv(estimate_v) @ true_pose` is then simulated by the task's own simulator, all of an
-object's executions in padded batches through the batch boundary (`execute`).
+Per object (`run_objects`): the object's acceptance map is swept (or resumed from its store);
+every trial shows every policy the tracker's output view by view (`decide`): a policy executes at
+the first view whose score reaches its threshold, or abandons the trial after the last. An
+execution's true error `inv(estimate_v) @ true_pose` is then simulated by the task's own
+simulator, all of an object's executions in padded batches through the batch boundary (`execute`).
 
 Each experiment module provides `default_config()`, `config_from_dict(d)`, `run(config)` and
 `report(results) -> str`, which `taskpose-evaluate` calls (`tasks.Task.experiment` names it).
 """
 
 import dataclasses
+import time
 import zlib
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from taskpose_mjx.core.acceptance_map import open_acceptance
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.evaluation import policies
-from taskpose_mjx.evaluation.reports import TrialRecord
+from taskpose_mjx.evaluation.reports import Results, TrialRecord, tally
 from taskpose_mjx.evaluation.trials import Trial
 from taskpose_mjx.sim import boundary
+from taskpose_mjx.sim.sweep import run_sweep
+
+# An object's trials: (index, trial, the trial's entropy).
+TrialPlan = Callable[[str], Iterable[tuple[int, Trial, tuple[int, ...]]]]
 
 
 def trial_seed(seed: int, object_name: str, k: int) -> tuple[int, int, int]:
@@ -91,3 +99,53 @@ def execute(records: list[TrialRecord], simulator: boundary.Simulator) -> list[T
         for i, code in zip(executed, boundary.run_batches(simulator, errors), strict=True):
             out[i] = dataclasses.replace(records[i], code=int(code))
     return out
+
+
+def run_objects(
+    config: Any,
+    make_simulator: Callable[[str], boundary.Simulator],
+    plan: TrialPlan,
+    write: Callable[[Results, str], None],
+) -> Results:
+    """Sweeps each object's map, runs its trials past every policy and executes the decisions.
+
+    Args:
+      config: an experiment config: its `objects` (each with a map at `maps_dir/<object>.zarr`,
+        resumed there), `policy`, `grid`, `maps_dir`, `results_dir` and `progress`.
+      make_simulator: the task's simulator of an object (sweep and executions alike).
+      plan: an object's trials.
+      write: writes the results into `config.results_dir` (skipped when that is empty).
+
+    Returns:
+      The rows, the records, and wall times of each object's sweep and evaluation.
+
+    Raises:
+      AcceptanceMapError: when a cached map was swept with another grid or task config (its
+        config hash differs); delete it, or choose another `maps_dir`.
+    """
+    start = time.perf_counter()
+    methods = config.policy.build()
+    records: list[TrialRecord] = []
+    timings: dict[str, float] = {}
+    sweeps: dict[str, str] = {}
+    for name in config.objects:
+        simulator = make_simulator(name)
+        try:
+            t0 = time.perf_counter()
+            store = Path(config.maps_dir) / f"{name}.zarr"
+            sweeps[name] = run_sweep(store, config.grid, simulator, progress=config.progress).line()
+            timings[f"sweep/{name}"] = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            acceptance = open_acceptance(store).acceptance(config.policy.count_unstable)
+            decided = []
+            for k, trial, entropy in plan(name):
+                decided += decide(trial, methods, acceptance, config.grid, entropy, k)
+            records += execute(decided, simulator)
+            timings[f"evaluate/{name}"] = time.perf_counter() - t0
+        finally:
+            simulator.close()
+    timings["total"] = time.perf_counter() - start
+    results = Results(tally(records, config.objects), tuple(records), timings, sweeps)
+    if config.results_dir:
+        write(results, config.results_dir)
+    return results

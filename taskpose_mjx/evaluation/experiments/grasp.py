@@ -15,7 +15,6 @@ per-trial records (`trials_grasp.csv`).
 
 import dataclasses
 import math
-import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -24,16 +23,14 @@ import numpy as np
 
 from taskpose_mjx import plotting
 from taskpose_mjx.config import from_dict
-from taskpose_mjx.core.acceptance_map import open_acceptance
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.evaluation import policies, reports, trials
-from taskpose_mjx.evaluation.experiments import decide, execute, trial_seed
+from taskpose_mjx.evaluation.experiments import run_objects, trial_seed
 from taskpose_mjx.evaluation.policies import METHODS
-from taskpose_mjx.evaluation.reports import Results, TrialRecord, tally
+from taskpose_mjx.evaluation.reports import Results
 from taskpose_mjx.outcomes import SUCCEEDED
 from taskpose_mjx.sim import objects
 from taskpose_mjx.sim.scenes.grasp import SimConfig
-from taskpose_mjx.sim.sweep import run_sweep
 from taskpose_mjx.sim.tasks import grasp
 
 # The seed paper's Table I (100 trials per method): successes (unstable), failures.
@@ -129,36 +126,16 @@ def run(config: ExperimentConfig) -> Results:
       AcceptanceMapError: when a cached map was swept with another grid or task config (its
         config hash differs); delete it, or choose another `maps_dir`.
     """
-    start = time.perf_counter()
-    methods = config.policy.build()
-    records: list[TrialRecord] = []
-    timings: dict[str, float] = {}
-    sweeps: dict[str, str] = {}
-    for name in config.objects:
-        cfg = dataclasses.replace(grasp.default_config(name), sim=config.sim)
-        simulator = grasp.make_simulator(cfg)
-        try:
-            t0 = time.perf_counter()
-            store = Path(config.maps_dir) / f"{name}.zarr"
-            summary = run_sweep(store, config.grid, simulator, progress=config.progress)
-            sweeps[name] = summary.line()
-            timings[f"sweep/{name}"] = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            acceptance = open_acceptance(store).acceptance(config.policy.count_unstable)
-            decided = []
-            for k, occlusion in trial_plan(config):
-                entropy = trial_seed(config.seed, name, k)
-                trial = trials.make_trial(name, occlusion, entropy, config.trial)
-                decided += decide(trial, methods, acceptance, config.grid, entropy, k)
-            records += execute(decided, simulator)
-            timings[f"evaluate/{name}"] = time.perf_counter() - t0
-        finally:
-            simulator.close()
-    timings["total"] = time.perf_counter() - start
-    results = Results(tally(records, config.objects), tuple(records), timings, sweeps)
-    if config.results_dir:
-        write_results(results, config.results_dir)
-    return results
+
+    def simulator(name: str):
+        return grasp.make_simulator(dataclasses.replace(grasp.default_config(name), sim=config.sim))
+
+    def plan(name: str):
+        for k, occlusion in trial_plan(config):
+            entropy = trial_seed(config.seed, name, k)
+            yield k, trials.make_trial(name, occlusion, entropy, config.trial), entropy
+
+    return run_objects(config, simulator, plan, write_results)
 
 
 def write_results(results: Results, out_dir: str | Path) -> None:

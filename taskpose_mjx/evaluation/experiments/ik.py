@@ -20,7 +20,6 @@ numbers) and `trials_ik.csv`; `taskpose-evaluate task=ik` runs it (`conf/experim
 
 import dataclasses
 import math
-import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -28,14 +27,12 @@ from typing import Any
 import numpy as np
 
 from taskpose_mjx.config import from_dict
-from taskpose_mjx.core.acceptance_map import open_acceptance
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.evaluation import policies, reports, trials
-from taskpose_mjx.evaluation.experiments import decide, execute, trial_seed
+from taskpose_mjx.evaluation.experiments import run_objects, trial_seed
 from taskpose_mjx.evaluation.policies import METHODS
-from taskpose_mjx.evaluation.reports import Results, TrialRecord, tally
+from taskpose_mjx.evaluation.reports import Results
 from taskpose_mjx.sim import objects
-from taskpose_mjx.sim.sweep import run_sweep
 from taskpose_mjx.sim.tasks import ik
 
 # The seed paper's IK experiment (50 trials per method): successes, failures.
@@ -154,35 +151,19 @@ def run(config: IkExperimentConfig) -> Results:
       The results: the table rows (per method and object, then per method over all objects),
       every trial record, and wall times (s) of each object's sweep and evaluation.
     """
-    start = time.perf_counter()
-    methods = config.policy.build()
-    records: list[TrialRecord] = []
-    timings: dict[str, float] = {}
-    sweeps: dict[str, str] = {}
-    for name in config.objects:
+
+    def simulator(name: str):
         cfg = ik.default_config(name)
-        cfg = dataclasses.replace(
-            cfg, sim=dataclasses.replace(cfg.sim, batch_size=config.batch_size)
+        return ik.make_simulator(
+            dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, batch_size=config.batch_size))
         )
-        sim = ik.make_simulator(cfg)
-        t0 = time.perf_counter()
-        store = Path(config.maps_dir) / f"{name}.zarr"
-        sweeps[name] = run_sweep(store, config.grid, sim, progress=config.progress).line()
-        timings[f"sweep/{name}"] = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        acceptance = open_acceptance(store).acceptance(config.policy.count_unstable)
-        decided = []
+
+    def plan(name: str):
         for k in range(config.trials):
             entropy = trial_seed(config.seed, name, k)
-            trial = make_approach(name, entropy, config.approach)
-            decided += decide(trial, methods, acceptance, config.grid, entropy, k)
-        records += execute(decided, sim)
-        timings[f"evaluate/{name}"] = time.perf_counter() - t0
-    timings["total"] = time.perf_counter() - start
-    results = Results(tally(records, config.objects), tuple(records), timings, sweeps)
-    if config.results_dir:
-        write_results(results, config.results_dir)
-    return results
+            yield k, make_approach(name, entropy, config.approach), entropy
+
+    return run_objects(config, simulator, plan, write_results)
 
 
 def write_results(results: Results, out_dir: str | Path) -> None:

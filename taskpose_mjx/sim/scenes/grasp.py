@@ -14,6 +14,7 @@ import numpy as np
 from scipy.spatial import ConvexHull
 
 from taskpose_mjx.sim import grippers
+from taskpose_mjx.sim.scenes import element_id
 
 OBJECT_BODY = "object"
 
@@ -256,26 +257,23 @@ def scene_index(m: mujoco.MjModel, gripper: grippers.Gripper) -> SceneIndex:
         ValueError: naming an element the scene lacks.
     """
 
-    def id_(kind: mujoco.mjtObj, name: str) -> int:
-        i = mujoco.mj_name2id(m, kind, name)
-        if i < 0:
-            raise ValueError(f"scene has no {kind.name} named {name!r}")
-        return i
-
-    obj_body = id_(mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)
-    hand_body = id_(mujoco.mjtObj.mjOBJ_BODY, gripper.hand_body)
+    obj_body = element_id(m, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)
+    hand_body = element_id(m, mujoco.mjtObj.mjOBJ_BODY, gripper.hand_body)
     return SceneIndex(
         object_body=obj_body,
         object_qpos=int(m.jnt_qposadr[m.body_jntadr[obj_body]]),
         hand_body=hand_body,
         hand_qpos=int(m.jnt_qposadr[m.body_jntadr[hand_body]]),
-        tcp_site=id_(mujoco.mjtObj.mjOBJ_SITE, gripper.tcp_site),
-        wrist_mocap=int(m.body_mocapid[id_(mujoco.mjtObj.mjOBJ_BODY, gripper.wrist_body)]),
+        tcp_site=element_id(m, mujoco.mjtObj.mjOBJ_SITE, gripper.tcp_site),
+        wrist_mocap=int(
+            m.body_mocapid[element_id(m, mujoco.mjtObj.mjOBJ_BODY, gripper.wrist_body)]
+        ),
         pad_sensors=tuple(
-            int(m.sensor_adr[id_(mujoco.mjtObj.mjOBJ_SENSOR, s)]) for s in gripper.pad_sensors
+            int(m.sensor_adr[element_id(m, mujoco.mjtObj.mjOBJ_SENSOR, s)])
+            for s in gripper.pad_sensors
         ),
         finger_actuators=tuple(
-            id_(mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in gripper.finger_actuators
+            element_id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in gripper.finger_actuators
         ),
     )
 

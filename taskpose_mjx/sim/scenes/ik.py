@@ -6,6 +6,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from taskpose_mjx.sim.scenes import element_id
+
 ASSET = "ur5e_base.xml"
 BASE_JOINTS = ("base_x", "base_y", "base_yaw")
 ARM_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
@@ -42,20 +44,14 @@ def ik_index(m: mujoco.MjModel) -> IkIndex:
         ValueError: if a named element is missing.
     """
 
-    def id_(kind: mujoco.mjtObj, name: str) -> int:
-        i = mujoco.mj_name2id(m, kind, name)
-        if i < 0:
-            raise ValueError(f"robot has no {kind.name} named {name!r}")
-        return i
-
-    joints = tuple(id_(mujoco.mjtObj.mjOBJ_JOINT, j) for j in ARM_JOINTS)
+    joints = tuple(element_id(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in ARM_JOINTS)
     return IkIndex(
-        base_qpos=int(m.jnt_qposadr[id_(mujoco.mjtObj.mjOBJ_JOINT, BASE_JOINTS[0])]),
+        base_qpos=int(m.jnt_qposadr[element_id(m, mujoco.mjtObj.mjOBJ_JOINT, BASE_JOINTS[0])]),
         arm_qpos=int(m.jnt_qposadr[joints[0]]),
         arm_joints=joints,
-        tcp_site=id_(mujoco.mjtObj.mjOBJ_SITE, "tcp"),
-        link_geoms=tuple(id_(mujoco.mjtObj.mjOBJ_GEOM, g) for g in LINK_GEOMS),
-        base_geom=id_(mujoco.mjtObj.mjOBJ_GEOM, "base"),
+        tcp_site=element_id(m, mujoco.mjtObj.mjOBJ_SITE, "tcp"),
+        link_geoms=tuple(element_id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in LINK_GEOMS),
+        base_geom=element_id(m, mujoco.mjtObj.mjOBJ_GEOM, "base"),
     )
 
 
