@@ -195,11 +195,16 @@ def test_plot_images():
 
 
 def test_figures_need_no_pyplot_and_no_display(tmp_path):
-    # Built on Figure directly: no global figure manager, no GUI backend, under any MPLBACKEND.
+    # Built on Figure directly: no global figure manager, no GUI backend, under any MPLBACKEND;
+    # the modules that save figures (the experiments, render) do not import pyplot either.
     script = (
         "import sys, numpy as np\n"
         "from taskpose_mjx import plotting\n"
+        "from taskpose_mjx.evaluation import trials\n"
+        "from taskpose_mjx.evaluation.experiments import grasp, ik\n"
+        "from taskpose_mjx.sim import render\n"
         "fig = plotting.plot_success_curves([0, 1], {'a': [1, 0]})\n"
+        "plotting.plot_trial(trials.make_trial('mug', 0.3, (0, 4, 5), trials.TrialConfig(views=2)))\n"
         f"fig.savefig({str(tmp_path / 'f.png')!r})\n"
         "print('matplotlib.pyplot' in sys.modules)\n"
     )
