@@ -36,7 +36,8 @@ from taskpose_mjx.sim.tasks import grasp
 # The seed paper's Table I (100 trials per method): successes (unstable), failures.
 PAPER = {"Ours": (91, 19, 6), "GU": (75, 21, 16), "VC": (72, 24, 28), "BE": (58, 14, 42)}
 _R10 = math.radians(10.0)
-TRIAL_COLUMNS = ("method", "object", "trial", "occlusion", "view", "code", "scores")
+# The true errors to 9 digits, so that `results/derive.py` finds each execution's cell in the map.
+TRIAL_COLUMNS = ("method", "object", "trial", "occlusion", "view", "code", "scores", "true_error")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -148,7 +149,7 @@ def write_results(results: Results, out_dir: str | Path) -> None:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     reports.write_table(results.rows, out / "table_grasp.csv")
-    reports.write_trials(results.records, out / "trials_grasp.csv", TRIAL_COLUMNS)
+    reports.write_trials(results.records, out / "trials_grasp.csv", TRIAL_COLUMNS, error_digits=9)
     (out / "table_grasp.md").write_text(markdown_table(results))
     figure = plotting.plot_decision_counts(
         results,

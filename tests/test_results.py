@@ -1,0 +1,62 @@
+"""The committed results regenerate from each other: the tables from the per-trial CSVs, and
+RESULTS.md's derived numbers from `results/derive.py`."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from taskpose_mjx.evaluation import reports
+
+REPO = Path(__file__).resolve().parents[1]
+RESULTS = REPO / "results"
+
+
+@pytest.mark.parametrize("task", ["grasp", "ik"])
+def test_the_table_is_the_tally_of_the_trials(task, tmp_path):
+    with open(RESULTS / f"trials_{task}.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    records = [
+        reports.TrialRecord(
+            method=r["method"],
+            object=r["object"],
+            trial=int(r["trial"]),
+            occlusion=float(r.get("occlusion", 0.0)),
+            view=int(r["view"]),
+            code=int(r["code"]),
+            scores=(),
+            true_error=(),
+        )  # fmt: skip
+        for r in rows
+    ]
+    objects = list(dict.fromkeys(r.object for r in records))
+    reports.write_table(reports.tally(records, objects), tmp_path / "table.csv")
+    assert (tmp_path / "table.csv").read_text() == (RESULTS / f"table_{task}.csv").read_text()
+
+
+def derive(*args: str) -> str:
+    command = [sys.executable, str(RESULTS / "derive.py"), "--results", str(RESULTS), *args]
+    proc = subprocess.run(command, capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout
+
+
+@pytest.mark.parametrize("task", ["grasp", "ik"])
+def test_results_md_holds_what_derive_computes(task, tmp_path):
+    """Calibration, the view-1 table and the failed executions, computed from the CSVs alone (no
+    maps: their codes show as '-'), stand in RESULTS.md as printed."""
+    out = derive("--task", task, "--maps", str(tmp_path / "no_maps"))
+    text = (REPO / "RESULTS.md").read_text()
+    calibration = next(line for line in out.splitlines() if line.startswith("Ours executed"))
+    assert calibration in text
+    table = [line for line in out.splitlines() if line.startswith("| ")]
+    failures = [line for line in table if line.count("|") == 8]
+    assert failures, "no failed execution of Ours in the CSV"
+    for line in table:
+        if line in failures:  # RESULTS.md gives the map's code where derive had no maps
+            assert line.rsplit("|", 2)[0] in text, line
+        else:
+            assert line in text, line
+    assert "(Brier score" in out and out.split("(Brier score")[1].split(")")[0] in text
