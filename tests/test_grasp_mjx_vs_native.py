@@ -1,14 +1,12 @@
 """MJX (impl=jax, impl=warp) against native MuJoCo on the same cells of the cracker box grasp."""
 
 import dataclasses
-import importlib.resources
 
 import jax
 import jax.numpy as jp
 import mujoco
 import numpy as np
 import pytest
-import yaml
 from mujoco import mjx
 
 from taskpose_mjx.core.grid import ErrorGrid
@@ -53,13 +51,6 @@ def _confusion(native, other) -> np.ndarray:
     return c
 
 
-def _grid_cells(n: int, seed: int = 0) -> np.ndarray:
-    conf = importlib.resources.files("taskpose_mjx.conf") / "grid" / "grasp.yaml"
-    grid = ErrorGrid(**yaml.safe_load(conf.read_text()))
-    cells = np.random.default_rng(seed).choice(grid.size, n, replace=False)
-    return grid.errors(cells)
-
-
 def test_jax_matches_native_codes_and_measures():
     cfg = _cfg(impl="jax")
     want, ms = _native(cfg, CELLS)
@@ -88,22 +79,19 @@ def test_simulate_mjx_matches_its_rollout():
     np.testing.assert_array_equal(codes, _native(_cfg(), CELLS)[0])
 
 
-def test_jax_agrees_with_native_on_200_grid_cells():
-    # Random default-grid cells are nearly all failures (the next test covers mixed outcomes).
-    errors = _grid_cells(200)
-    want = _native(_cfg(), errors)[0]
-    got = tasks.simulate(_cfg(impl="jax", batch_size=200), errors)
-    print("rows native 1..4, columns jax 1..4\n", _confusion(want, got))
-    assert np.mean(got == want) >= 0.98
-
-
-def test_jax_agrees_with_native_near_the_grasp():
-    """Where outcomes mix (rotations within 15 degrees), the cells jax gets wrong are knife-edge:
-    a pad landing on the box's top edge, or an in-hand turn within a degree of the threshold."""
+def _mixed_cells(n: int = 200, seed: int = 1) -> np.ndarray:
+    """Cells within 3 cm and 15 degrees of the grasp, where outcomes mix (random default-grid
+    cells are nearly all failures: agreeing on them shows little)."""
     grid = ErrorGrid(
         t_limits=[0.03] * 3, t_step=0.01, r_limits=[np.radians(15)] * 3, r_step=np.radians(7.5)
     )
-    errors = grid.errors(np.random.default_rng(1).choice(grid.size, 200, replace=False))
+    return grid.errors(np.random.default_rng(seed).choice(grid.size, n, replace=False))
+
+
+def test_jax_agrees_with_native_near_the_grasp():
+    """Where outcomes mix, the cells jax gets wrong are knife-edge: a pad landing on the box's top
+    edge, or an in-hand turn within a degree of the threshold."""
+    errors = _mixed_cells()
     want = _native(_cfg(), errors)[0]
     got = tasks.simulate(_cfg(impl="jax", batch_size=200), errors)
     print("rows native 1..4, columns jax 1..4\n", _confusion(want, got))
@@ -119,12 +107,12 @@ def test_warp_on_cpu_matches_native_on_a_few_cells():
 
 
 @pytest.mark.gpu
-def test_warp_agrees_with_native_on_200_grid_cells():
+def test_warp_agrees_with_native_near_the_grasp():
     pytest.importorskip("mujoco_warp")
     if jax.default_backend() != "gpu":
         pytest.skip("needs an NVIDIA GPU")
-    errors = _grid_cells(200)
+    errors = _mixed_cells()
     want = _native(_cfg(), errors)[0]
     got = tasks.simulate(_cfg(impl="warp", batch_size=200), errors)
     print("rows native 1..4, columns warp 1..4\n", _confusion(want, got))
-    assert np.mean(got == want) >= 0.98
+    assert len(np.unique(want)) >= 3 and np.mean(got == want) >= 0.95

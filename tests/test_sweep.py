@@ -190,6 +190,11 @@ def test_sigkill_at_random_points_then_resume_is_byte_identical(tmp_path):
         for _ in range(1 if run < 2 else 2):  # the last run is killed twice, resuming in between
             proc = subprocess.Popen(_sweep_script(store, sleep=0.01), stdout=subprocess.PIPE)
             assert proc.stdout.readline() == b"ready\n"  # imports done: the sweep starts now
+            # Kill at a random point of the sweep itself: on a loaded machine creating the store
+            # can take longer than the whole random wait.
+            deadline = time.monotonic() + 120
+            while not (store / "zarr.json").exists() and time.monotonic() < deadline:
+                time.sleep(0.01)
             time.sleep(rng.uniform(0.05, 1.2))
             killed = proc.poll() is None
             if killed:
