@@ -124,7 +124,8 @@ def test_bundled_example_regenerates_from_its_seed():
     assert fresh["samples"].shape == (1000, 4, 4) and np.isclose(fresh["weights"].sum(), 1.0)
 
 
-@pytest.mark.slow  # one to two minutes on 2 cores: three process-pool start-ups
+# Three process-pool start-ups: 54 s on the 2-core machine at load 12 (the default suite's budget
+# allows it).
 def test_native_sweep_from_the_command_line_resumes_and_matches_simulate(tmp_path):
     from taskpose_mjx.sim import tasks
     from taskpose_mjx.sim.sweep import outcome_config
@@ -162,7 +163,7 @@ def test_native_sweep_from_the_command_line_resumes_and_matches_simulate(tmp_pat
             ).read_bytes() == path.read_bytes()
 
 
-@pytest.mark.slow  # builds the scene and renders a rollout: about a minute on a loaded 2-core box
+# Builds the scene and renders a rollout: 15 s at load 12.
 def test_render_writes_png_frames(tmp_path):
     render = [sys.executable, "-c", "from taskpose_mjx.cli import render_main; render_main()"]
     proc = run(
@@ -178,7 +179,7 @@ def test_render_writes_png_frames(tmp_path):
 EVALUATE = [sys.executable, "-c", "from taskpose_mjx.cli import evaluate_main; evaluate_main()"]
 
 
-@pytest.mark.slow  # sweeps a 3-cell map and simulates the executed grasps: about 20 s
+# Sweeps a 3-cell map and simulates the executed grasps: 72 s at load 12.
 def test_evaluate_writes_the_table_and_refuses_a_bad_task(tmp_path):
     tiny = [
         "objects=[cracker_box]",

@@ -71,7 +71,7 @@ def test_jax_matches_native_codes_and_measures():
     np.testing.assert_allclose(np.asarray(got.touch)[lifted], touch_native[lifted], rtol=0.05)
 
 
-@pytest.mark.slow
+# One MJX compilation at batch 4: 111 s at load 12 (about 80 s idle).
 def test_simulate_mjx_matches_its_rollout():
     """`tasks.simulate` pads and batches without changing the outcomes."""
     codes = tasks.simulate(_cfg(impl="jax", batch_size=4), CELLS)
@@ -98,7 +98,7 @@ def test_jax_agrees_with_native_near_the_grasp():
     assert len(np.unique(want)) >= 3 and np.mean(got == want) >= 0.95
 
 
-@pytest.mark.slow
+@pytest.mark.slow  # warp's kernels build on the CPU for minutes
 def test_warp_on_cpu_matches_native_on_a_few_cells():
     pytest.importorskip("mujoco_warp")
     cells = CELLS[[0, 1, 5]]

@@ -392,7 +392,7 @@ def test_real_mesh_euler_then_scale():
     np.testing.assert_allclose(e1, 0.5 * e0[[0, 2, 1]], atol=1e-9)
 
 
-@pytest.mark.slow
+@pytest.mark.slow  # CoACD on five real meshes: 22 s to 11 min each at load 12
 @needs_ycb
 @pytest.mark.parametrize("name", NAMES)
 def test_real_mesh_coacd_hulls(name, tmp_path):

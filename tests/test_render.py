@@ -53,3 +53,19 @@ def test_render_rollout_writes_frames_of_the_scene(tmp_path):
     assert orange.sum() > 50
     # The gripper moved and lifted the mug between the first frame and the last.
     assert np.abs(first - last).mean() > 0.005
+
+
+def test_ik_render_draws_the_cell_among_its_neighbours(tmp_path):
+    """`taskpose-render task=ik` has its own picture: the cell's base pose from above."""
+    from taskpose_mjx.sim import render
+    from taskpose_mjx.sim.tasks import ik
+
+    errors = render.planar_errors(t_limit=0.4, t_step=0.4, n_yaw=4)  # 36 cells around the cell
+    paths = render.render_base_poses(
+        ik.default_config("mug"), [0.4, 0.0, 0, 0, 0, 0], tmp_path, 600, 300, errors=errors
+    )
+    assert [p.name for p in paths] == ["base_poses.png"]
+    image = matplotlib.image.imread(paths[0])
+    assert image.shape[:2] == (300, 600) and image[..., :3].std() > 0.05
+    # 0.4 m further from the table than planned: out of the arm's reach.
+    assert "outcome 1 (failure)" in (tmp_path / "outcome.txt").read_text()
