@@ -91,8 +91,8 @@ def plot_base_poses(
         ax.set_aspect("equal")
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
-        ax.set_title(f"base poses for errors with tz = rx = ry = 0, {panel}")
-        ax.legend(loc="upper right", fontsize=8)
+        ax.set_title(panel, fontsize=9)
+        ax.legend(loc="upper right", fontsize=7)
     if title:
-        fig.suptitle(title)
+        fig.suptitle(title, fontsize=9)
     return fig

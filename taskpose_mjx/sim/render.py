@@ -137,8 +137,8 @@ def render_base_poses(
     vertices = objects.load_mesh(cfg.object)[0]
     outline = vertices[ConvexHull(vertices[:, :2]).vertices, :2] + np.asarray(params.T_wo)[:2, 3]
     title = (
-        f"IK availability: {cfg.object.name}, base at {cfg.task.base_pos} m from the object "
-        "(arrow: base position and heading)"
+        f"IK availability, {cfg.object.name}: base poses of errors with tz = rx = ry = 0\n"
+        f"(arrow: position and heading; selected base at {cfg.task.base_pos} m from the object)"
     )
     figure = plot_base_poses(
         cells, codes, params, outline, title, highlight=len(cells) - 1,
