@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx import open_acceptance, success_probability
+from taskpose_mjx import ErrorGrid, open_acceptance, success_probability
 from taskpose_mjx.cli import ConfigError, evaluate_job, render_job, sweep_job
 from taskpose_mjx.config import from_dict
 from taskpose_mjx.core import store_config
@@ -183,3 +183,28 @@ def test_every_task_of_the_package_provides_the_protocol():
                 task=tasks.get("ik").default_config("mug").task,
             )
         )
+
+
+def test_evaluate_task_ik_takes_its_own_keys_and_refuses_the_grasps():
+    """`taskpose-evaluate task=ik grid...` runs on that grid (it used to be validated and ignored);
+    a key only the grasp experiment has is refused in one line."""
+    import importlib.resources
+
+    import yaml
+
+    from taskpose_mjx.evaluation.experiments import ik as experiment_ik
+
+    text = (importlib.resources.files("taskpose_mjx.conf") / "experiment" / "ik.yaml").read_text()
+    d = yaml.safe_load(text)
+    module, config = evaluate_job(d, "ik")
+    assert module is experiment_ik and config == experiment_ik.default_config()
+    grid = {
+        "t_limits": [0.2, 0.2, 0.0],
+        "t_step": 0.1,
+        "r_limits": [0.0, 0.0, np.pi],
+        "r_step": np.pi / 4,
+    }
+    _, config = evaluate_job({**d, "grid": grid}, "ik")
+    assert config.grid == ErrorGrid((0.2, 0.2, 0.0), 0.1, (0.0, 0.0, np.pi), np.pi / 4)
+    with pytest.raises(ConfigError, match=r"^unknown experiment config keys: \['occlusions'\]$"):
+        evaluate_job({**d, "occlusions": [[0.0, 4]]}, "ik")
