@@ -1,6 +1,7 @@
 """The wheel carries conf/ and assets/ as `taskpose_mjx.conf` and `taskpose_mjx.assets`: built,
 installed into a fresh folder and run from another, it sweeps and scores without the repository."""
 
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -17,19 +18,13 @@ def run(command: list[str], **kwargs) -> subprocess.CompletedProcess:
 
 
 def test_wheel_installs_and_sweeps_from_another_folder(tmp_path):
-    run(
-        [
-            sys.executable,
-            "-m",
-            "pip",
-            "wheel",
-            "-q",
-            "--no-deps",
-            "-w",
-            str(tmp_path / "dist"),
-            str(REPO),
-        ]
-    )
+    # Built from a copy of the sources: an in-tree build would leave build/ behind, whose stale
+    # files a later wheel would pick up.
+    source = tmp_path / "source"
+    skip = (".git", ".venv", "build", "*.egg-info", "maps", "results", "notebooks", "docs")
+    shutil.copytree(REPO, source, ignore=shutil.ignore_patterns(*skip, "__pycache__", ".*_cache"))
+    wheel = [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp_path / "dist")]
+    run([*wheel, str(source)])
     (wheel,) = (tmp_path / "dist").glob("taskpose_mjx-*.whl")
     site = tmp_path / "site"
     run(
