@@ -46,8 +46,8 @@ from taskpose_mjx import (  # noqa: E402
     success_probability,
     success_probability_rotation_set,
 )
-from taskpose_mjx.distributions import from_rotation_set  # noqa: E402
-from taskpose_mjx.rotation_set import _kernel as factored_kernel  # noqa: E402
+from taskpose_mjx.core.distributions import from_rotation_set  # noqa: E402
+from taskpose_mjx.core.rotation_set import _kernel as factored_kernel  # noqa: E402
 
 GRASP_GRID = ErrorGrid((0.03,) * 3, 0.01, (math.pi / 3, math.pi / 3, math.pi), math.pi / 12)
 # 5 degrees: 72 x 37 x 72 = 191,808 rotation cells, as many as PoseRBPF's codebook has rotations.

@@ -19,9 +19,9 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jp
 
-from taskpose_mjx import se3
-from taskpose_mjx.grid import ErrorGrid
-from taskpose_mjx.success_probability import _kernel as package_kernel
+from taskpose_mjx.core import se3
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.core.success_probability import _kernel as package_kernel
 
 VARIANTS: dict[str, Callable] = {}
 # Variants that need a GPU (Pallas' Triton backend); `interpret=True` runs them on the CPU, slowly.

@@ -15,11 +15,11 @@ import xarray as xr
 from scipy.spatial.transform import Rotation
 from test_sweep import FakeConfig, FakeSimulator, fake_outcome, reference, sweep, tiny_grid
 
-from taskpose_mjx import acceptance_map
 from taskpose_mjx.cli import example_distribution_path, load_distribution
-from taskpose_mjx.distributions import from_rotation_set
-from taskpose_mjx.success_probability import success_probability
-from taskpose_mjx.sweep import outcome_config
+from taskpose_mjx.core import acceptance_map, store_config
+from taskpose_mjx.core.distributions import from_rotation_set
+from taskpose_mjx.core.success_probability import success_probability
+from taskpose_mjx.sim.sweep import outcome_config
 
 SCORE = [
     sys.executable,
@@ -74,10 +74,10 @@ def test_layout_follows_the_design(store):
     as_floats = json.loads(json.dumps(attrs["config"]), parse_int=float)
     canonical = json.dumps(as_floats, sort_keys=True, separators=(",", ":"))
     assert attrs["config_hash"] == hashlib.sha256(canonical.encode()).hexdigest()
-    assert acceptance_map.config_hash({"a": [40, 1.5]}) == acceptance_map.config_hash(
+    assert store_config.config_hash({"a": [40, 1.5]}) == store_config.config_hash(
         {"a": [40.0, 1.5]}
     )
-    assert acceptance_map.config_hash({"a": True}) != acceptance_map.config_hash({"a": 1})
+    assert store_config.config_hash({"a": True}) != store_config.config_hash({"a": 1})
     assert "batch_size" not in attrs["config"]["task"]["sim"]  # an execution setting, not hashed
     assert attrs["config"] == outcome_config(grid, FakeConfig())
 
@@ -97,7 +97,7 @@ def test_reopened_in_a_new_process_codes_attrs_and_score_match_memory(store):
     grid = tiny_grid()
     expected = reference(grid)  # the in-memory outcomes
     code = (
-        "import hashlib, json, sys; from taskpose_mjx.acceptance_map import open_acceptance; "
+        "import hashlib, json, sys; from taskpose_mjx.core.acceptance_map import open_acceptance; "
         f"m = open_acceptance({str(store)!r}); o = m.outcome[...]; "
         "print(json.dumps({'sha': hashlib.sha256(o.tobytes()).hexdigest(), 'shape': o.shape, "
         "'complete': m.complete, 'attrs': m.attrs}))"

@@ -9,13 +9,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx import (
-    ErrorGrid,
-    rotation_set,
-    success_probability,
-    success_probability_rotation_set,
-)
-from taskpose_mjx.distributions import from_rotation_set
+from taskpose_mjx import ErrorGrid, success_probability, success_probability_rotation_set
+from taskpose_mjx.core import rotation_set
+from taskpose_mjx.core.distributions import from_rotation_set
 
 
 def reference_probability(acc, grid_args, estimate, rots, probs, trans, t_weights, p_thres):

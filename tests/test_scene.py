@@ -6,10 +6,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from taskpose_mjx import objects, scene
-from taskpose_mjx.scene import GripperConfig, SimConfig
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.sim import grippers, objects
+from taskpose_mjx.sim.scenes import grasp as scene
+from taskpose_mjx.sim.scenes.grasp import GripperConfig, SimConfig
 
 OBJECTS = ("cracker_box", "mustard_bottle", "bleach_cleanser", "bowl", "mug")
+GRIPPER = grippers.gripper("2f85")
 
 
 @pytest.fixture(scope="module")
@@ -30,20 +33,20 @@ def test_gripper_geometry_is_2f85_class(box_model):
     (gl, size_l), (gr, _) = _geom_box(m, "left_pad"), _geom_box(m, "right_pad")
     # Open: 85 mm between the pads' inner faces, pads 22 mm wide, the tool origin midway.
     inner = d.geom_xpos[gl][1] - size_l[1] - (d.geom_xpos[gr][1] + size_l[1])
-    assert inner == pytest.approx(scene.STROKE, abs=1e-9)
-    assert 2 * size_l[0] == pytest.approx(0.022)
-    tcp = d.site_xpos[scene.scene_index(m).tcp_site]
+    assert inner == pytest.approx(GRIPPER.stroke, abs=1e-9)
+    assert 2 * size_l[0] == pytest.approx(GRIPPER.pad_width) == pytest.approx(0.022)
+    tcp = d.site_xpos[scene.scene_index(m, GRIPPER).tcp_site]
     np.testing.assert_allclose((d.geom_xpos[gl] + d.geom_xpos[gr]) / 2, tcp, atol=1e-12)
     # Closing the joints fully brings the inner faces together.
-    idx = scene.scene_index(m)
+    idx = scene.scene_index(m, GRIPPER)
     for a in idx.finger_actuators:
         jnt = m.actuator_trnid[a, 0]
-        assert m.jnt_range[jnt, 1] == pytest.approx(scene.STROKE / 2)
+        assert m.jnt_range[jnt, 1] == pytest.approx(GRIPPER.stroke / 2)
 
 
 def test_only_table_object_gripper_pairs_collide(box_model):
     _, m = box_model
-    hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, scene.HAND_BODY)
+    hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, GRIPPER.hand_body)
     obj = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, scene.OBJECT_BODY)
 
     def part(g):
@@ -72,7 +75,7 @@ def test_object_mass_and_rest(name):
     assert m.body_subtreemass[body] == pytest.approx(cfg.mass)
     assert m.ngeom - 7 == len(obj.hulls)  # table, 6 gripper geoms, one geom per hull
     # Left alone, the object stays where the rollout places it (settles by far less than a mm).
-    assert scene.settle_drift(m) < 2e-4
+    assert scene.settle_drift(m, scene.scene_index(m, GRIPPER)) < 2e-4
 
 
 def test_physics_options_come_from_the_sim_config(box_model):
@@ -91,13 +94,13 @@ def test_physics_options_come_from_the_sim_config(box_model):
 def test_gripper_corners_match_mujoco_penetration(box_model):
     """The analytic table check agrees with MuJoCo's own collision detection at random poses."""
     _, m = box_model
-    idx = scene.scene_index(m)
-    corners = scene.gripper_corners(m)
+    idx = scene.scene_index(m, GRIPPER)
+    corners = scene.gripper_corners(m, idx)
     assert corners.shape == (24, 3)  # palm and two pads
     rng = np.random.default_rng(0)
     d = mujoco.MjData(m)
     table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table")
-    hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, scene.HAND_BODY)
+    hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, GRIPPER.hand_body)
     seen = set()
     for _ in range(200):
         quat = rng.normal(size=4)
@@ -137,11 +140,41 @@ def test_bad_gripper_values_raise():
         GripperConfig(grip_force=0.0)
 
 
-def test_auto_impl_is_resolved_in_the_config():
-    """The store's hash and attributes must name the MJX implementation that ran, not `auto`."""
+def test_auto_impl_is_resolved_where_the_simulator_is_made(tmp_path, monkeypatch):
+    """The config keeps `auto`; the simulator, its metadata and the store's hash name the MJX
+    implementation that runs, so that jax and warp never resume each other's maps."""
+    import dataclasses
+
     import jax
 
-    sim = scene.SimConfig(backend="mjx", impl="auto")
-    want = "jax" if jax.default_backend() != "gpu" else sim.impl
-    assert sim.impl == want and sim.impl in ("jax", "warp")
-    assert scene.SimConfig(backend="native", impl="auto").impl == "auto"
+    from taskpose_mjx.core import acceptance_map
+    from taskpose_mjx.sim.sweep import outcome_config
+    from taskpose_mjx.sim.tasks import grasp, grasp_mjx
+
+    assert SimConfig(impl="auto").impl == "auto"
+    auto = grasp.default_config("cracker_box")
+    assert auto.sim.backend == "mjx" and auto.sim.impl == "auto"
+
+    def with_impl(impl):
+        return dataclasses.replace(auto, sim=dataclasses.replace(auto.sim, impl=impl))
+
+    here = "jax" if jax.default_backend() != "gpu" else grasp_mjx.resolve_impl("auto")
+    assert grasp.resolve_config(auto) == with_impl(here)
+    sim = grasp.make_simulator(
+        dataclasses.replace(auto, sim=dataclasses.replace(auto.sim, batch_size=2))
+    )
+    assert sim.config.sim.impl == here and sim.metadata()["sim"]["impl"] == here
+    native = dataclasses.replace(auto, sim=dataclasses.replace(auto.sim, backend="native"))
+    assert grasp.resolve_config(native) is native  # impl means nothing natively
+
+    grid = ErrorGrid((0.0, 0.0, 0.0), 0.01, (0.0, 0.0, 0.0), 0.1)
+    store = tmp_path / "m.zarr"
+    jax_config = outcome_config(grid, grasp.resolve_config(with_impl("jax")))
+    acceptance_map.create_or_resume(store, grid, jax_config, {})
+    assert acceptance_map.check_resumable(store, outcome_config(grid, grasp.resolve_config(auto)))
+    # On a machine where auto picks warp, the same config is refused by the jax store.
+    monkeypatch.setattr(grasp_mjx, "resolve_impl", lambda impl: "warp")
+    warp_config = outcome_config(grid, grasp.resolve_config(auto))
+    assert warp_config["task"]["sim"]["impl"] == "warp"
+    with pytest.raises(acceptance_map.AcceptanceMapError, match=r"sim\.impl: \"jax\" -> \"warp\""):
+        acceptance_map.check_resumable(store, warp_config)
