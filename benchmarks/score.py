@@ -398,7 +398,7 @@ def main():
     if args.repeats < 50:
         print(f"note: --repeats {args.repeats} is below the 50 the targets are stated for")
     device = jax.devices()[0]
-    names = list(score_variants.VARIANTS) if args.variants else ["xla"]
+    names = list(score_variants.VARIANTS) if args.variants else ["package"]
     if device.platform != "gpu":
         names = [v for v in names if v not in score_variants.GPU_ONLY]
     rng = np.random.default_rng(0)

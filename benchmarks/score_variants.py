@@ -5,12 +5,16 @@ weights, p_thres, cut) -> P`, jitted with `grid` and `cut` static (no eager vali
 
 - `main`: the kernel as it was before the one-pass rewrite (four arctangents, each with a quotient
   used several times, weights normalised first, a histogram gathered back at every sample).
-- `xla`: the package's kernel (`success_probability._kernel`).
+- `package`: the package's kernel (`success_probability._kernel`): `xla`, or `pallas_256_4` on
+  CUDA devices for 128 K samples or more without a cut.
+- `xla`: the package's XLA kernel (`success_probability._xla_kernel`).
 - `xla_u8`: the same, gathering the acceptance as bytes and converting after the gather.
 - `xla_rows`: the same, summing rows of 1,000 samples first (another reduction tiling).
-- `pallas_B_W`: a Pallas kernel (Triton backend, GPU only): one program per block of `B` samples,
-  `W` warps; it loads the 12 entries of each sample's 3 x 4 part, computes error, cell and gather
-  (or an atomic histogram) in registers and writes two partial sums per block.
+- `pallas_B_W`: the package's Pallas kernel (`pallas_kernel.dense`, Triton backend, GPU only) with
+  `B` samples per program and `W` warps: it loads the 12 entries of each sample's 3 x 4 part and
+  computes error, cell and gather in registers. Its `p_thres` path is the package's; an
+  atomic-add histogram version was timed too (`benchmarks/results/score_h100.json`) and gained
+  little over XLA's scatter.
 """
 
 import functools
@@ -19,9 +23,9 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jp
 
-from taskpose_mjx.core import se3
-from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.core import pallas_kernel, se3
 from taskpose_mjx.core.success_probability import _kernel as package_kernel
+from taskpose_mjx.core.success_probability import _xla_kernel
 
 VARIANTS: dict[str, Callable] = {}
 # Variants that need a GPU (Pallas' Triton backend); `interpret=True` runs them on the CPU, slowly.
@@ -90,7 +94,13 @@ def _main(acceptance, grid, estimate, samples, weights, p_thres, cut):
 
 # --- XLA ----------------------------------------------------------------------------------------
 
-_register("xla")(package_kernel)
+_register("package")(package_kernel)
+
+
+@_register("xla")
+@functools.partial(jax.jit, static_argnames=("grid", "cut"))
+def _xla(acceptance, grid, estimate, samples, weights, p_thres, cut):
+    return _xla_kernel(acceptance, estimate, samples, weights, p_thres, grid=grid, cut=cut)
 
 
 @_register("xla_u8")
@@ -122,119 +132,29 @@ def _xla_rows(acceptance, grid, estimate, samples, weights, p_thres, cut):
 # --- Pallas (Triton) ----------------------------------------------------------------------------
 
 
-def _pallas_nearest(grid: ErrorGrid, e):
-    """`ErrorGrid.nearest` with floor(x + 1/2) for round (Pallas' Triton backend has no round)."""
-    flat, inside = None, None
-    for a in range(6):
-        k_max = grid.shape[a]
-        x = (e[a] - grid.starts[a]) / grid.steps[a]
-        if grid.periodic[a]:
-            k = jp.floor(x + 0.5).astype(jp.int32) % k_max
-            k = jp.where(k < 0, k + k_max, k)
-        else:
-            k = jp.floor(jp.clip(x, -1.0, k_max) + 0.5).astype(jp.int32)
-            ok = (k >= 0) & (k < k_max)
-            inside = ok if inside is None else inside & ok
-            k = jp.clip(k, 0, k_max - 1)
-        flat = k if flat is None else flat * k_max + k
-    if inside is None:
-        inside = jp.ones(flat.shape, bool)
-    return flat, inside
-
-
-def pallas_dense(
-    acceptance,
-    grid,
-    estimate,
-    samples,
-    weights,
-    p_thres,
-    cut,
-    *,
-    block: int,
-    num_warps: int,
-    interpret: bool = False,
-):
-    """The dense scorer as one Pallas kernel over blocks of samples (plus a grid-space dot)."""
-    from jax.experimental import pallas as pl
-    from jax.experimental.pallas import triton as plgpu
-
-    n = samples.shape[0]
-    n_blocks = pl.cdiv(n, block)
-    has_w = weights is not None
-    flat_samples = samples.reshape(n * 16)
-    est = jp.asarray(estimate, jp.float32).reshape(16)
-    table = acceptance.reshape(-1).astype(jp.float32)
-
-    # `hist_in` and `hist_ref` are one buffer (aliased): zeros in, the histogram out.
-    def body(est_ref, s_ref, w_ref, tab_ref, hist_in, hist_ref, num_ref, den_ref):
-        pid = pl.program_id(0)
-        rows = pid * block + jax.lax.broadcasted_iota(jp.int32, (block,), 0)
-        valid = rows < n
-        rows = jp.where(valid, rows, 0)
-        b = {
-            (i, j): plgpu.load(s_ref.at[rows * 16 + (4 * i + j)], mask=valid, other=0.0)
-            for i in range(3)
-            for j in range(4)
-        }
-        e = [est_ref[k] for k in range(12)]
-
-        def ra(k, i):
-            return e[4 * k + i]
-
-        t = [sum(ra(k, i) * (b[k, 3] - e[4 * k + 3]) for k in range(3)) for i in range(3)]
-        r = {ij: sum(ra(k, ij[0]) * b[k, ij[1]] for k in range(3)) for ij in se3.EULER_ENTRIES}
-        flat, inside = _pallas_nearest(grid, t + list(se3._euler(r)))
-        w = plgpu.load(w_ref.at[rows], mask=valid, other=0.0) if has_w else 1.0
-        w = jp.where(valid, w, 0.0)
-        den_ref[pid] = jp.sum(w)
-        w_in = jp.where(inside, w, 0.0)
-        if cut:
-            # Masked-off lanes add 0 at a valid index (interpret mode has no masked atomics).
-            plgpu.atomic_add(hist_ref, flat, w_in)
-            num_ref[pid] = 0.0
-        else:
-            a = plgpu.load(tab_ref.at[flat], mask=inside, other=0.0)
-            num_ref[pid] = jp.sum(w_in * a)
-
-    if has_w:
-        kernel = body
-        operands = [est, flat_samples, weights]
-    else:
-
-        def kernel(est_ref, s_ref, tab_ref, hist_in, hist_ref, num_ref, den_ref):
-            body(est_ref, s_ref, None, tab_ref, hist_in, hist_ref, num_ref, den_ref)
-
-        operands = [est, flat_samples]
-    hist0 = jp.zeros((grid.size if cut else 1,), jp.float32)
-    params_cls = getattr(plgpu, "CompilerParams", None) or plgpu.TritonCompilerParams
-    hist, num, den = pl.pallas_call(
-        kernel,
-        out_shape=(
-            jax.ShapeDtypeStruct(hist0.shape, jp.float32),
-            jax.ShapeDtypeStruct((n_blocks,), jp.float32),
-            jax.ShapeDtypeStruct((n_blocks,), jp.float32),
-        ),
-        grid=(n_blocks,),
-        input_output_aliases={len(operands) + 1: 0},
-        compiler_params=params_cls(num_warps=num_warps),
-        interpret=interpret,
-    )(*operands, table, hist0)
-    total = jp.sum(den)
-    if not cut:
-        return jp.sum(num) / total
-    cell_p = hist / total
-    return jp.sum(jp.where(cell_p > p_thres, cell_p * table, 0.0))
-
-
 def _pallas_variant(block: int, num_warps: int, interpret: bool = False) -> Callable:
-    f = functools.partial(pallas_dense, block=block, num_warps=num_warps, interpret=interpret)
-    return jax.jit(f, static_argnames=("grid", "cut"))
+    @functools.partial(jax.jit, static_argnames=("grid", "cut"))
+    def f(acceptance, grid, estimate, samples, weights, p_thres, cut):
+        if cut:
+            return package_kernel(acceptance, grid, estimate, samples, weights, p_thres, cut)
+        return pallas_kernel.dense(
+            acceptance,
+            estimate,
+            samples,
+            weights,
+            grid=grid,
+            block=block,
+            num_warps=num_warps,
+            interpret=interpret,
+        )
+
+    return f
 
 
 # Samples per thread = block / (32 * warps): 2, 4 and 8 (each sample keeps ~40 values live).
 for _block, _warps in ((256, 4), (1024, 8), (1024, 4)):
     _register(f"pallas_{_block}_{_warps}", gpu_only=True)(_pallas_variant(_block, _warps))
+    GATHER_ONLY.add(f"pallas_{_block}_{_warps}")
 
 
 def interpreted(name: str) -> Callable:

@@ -11,10 +11,14 @@ import jax.numpy as jp
 import numpy as np
 from jax.typing import ArrayLike
 
+from taskpose_mjx.core import pallas_kernel
 from taskpose_mjx.core.error_space import sample_cells
 from taskpose_mjx.core.grid import ErrorGrid
 
 ROTATION_TOLERANCE = 1e-4
+# From this many float32 samples on, CUDA devices run the Pallas kernel when there is no cut: at
+# 100 K both kernels take the same time on an H100, at 10 M the Pallas one half (BENCHMARKS.md).
+PALLAS_MIN_SAMPLES = 1 << 17
 
 
 def success_probability(
@@ -59,6 +63,19 @@ def success_probability(
 
 @functools.partial(jax.jit, static_argnames=("grid", "cut"))
 def _kernel(acceptance, grid, estimate, samples, weights, p_thres, cut):
+    args = (acceptance, estimate, samples, weights, p_thres)
+    xla = functools.partial(_xla_kernel, grid=grid, cut=cut)
+    if cut or samples.shape[0] < PALLAS_MIN_SAMPLES or jp.result_type(samples) != jp.float32:
+        return xla(*args)
+    # Chosen when the computation is lowered for its device: the compiler sees one branch.
+    return jax.lax.platform_dependent(
+        *args,
+        cuda=lambda a, e, s, w, _: pallas_kernel.dense(a, e, s, w, grid=grid),
+        default=xla,
+    )
+
+
+def _xla_kernel(acceptance, estimate, samples, weights, p_thres, *, grid, cut):
     # One pass over the samples: pose arithmetic, cell index and gather (or the scatter's index)
     # fuse into one loop, so no per-sample error or index array is written. Weights are
     # normalised by their sum at the end.
