@@ -1,11 +1,13 @@
 """Scene assembly: a table plane, one object resting at the origin, the 2F-85-class gripper.
 
-The gripper is a package asset (`assets/gripper_2f85.xml`); the table and the object are added to it
-with `mujoco.MjSpec`, so no file is written and no asset is downloaded. Collision bits keep the pairs
-few: the table (bit 1) touches the object and the gripper, the object (bit 2) touches the table and the
-gripper, the gripper (bit 4) never touches itself.
+The gripper and the wrist that carries it are a package asset (`assets/gripper_2f85.xml`); the table
+and the object are added to it with `mujoco.MjSpec`, so no file is written and no asset is
+downloaded. Collision bits keep the pairs few: the table (bit 1) touches the object and the gripper,
+the object (bit 2) touches the table and the palm (bit 4), and the pads (bit 8) touch the object only
+through explicit contact pairs with the rubber's friction (docs/physics.md).
 """
 
+import dataclasses
 import importlib.resources
 from dataclasses import dataclass
 from typing import Protocol
@@ -20,11 +22,13 @@ HAND_BODY = "hand"
 WRIST_BODY = "wrist"
 TCP_SITE = "tcp"
 PAD_SENSORS = ("left_pad", "right_pad")
-FINGER_ACTUATORS = ("left", "right")
+PAD_GEOMS = ("left_pad", "right_pad")
+GRIP_ACTUATOR = "grip"
+ARM_ACTUATORS = ("arm_x", "arm_y", "arm_z", "arm_rx", "arm_ry", "arm_rz")
 STROKE = 0.085  # distance between the pads' inner faces when open (m)
 
 _TABLE_BITS = (1, 0)
-_OBJECT_BITS = (2, 1 | 4)
+_OBJECT_BITS = (2, 1 | 4)  # touches the table and the palm; the pads only through pairs
 _SOLVERS = {"newton": mujoco.mjtSolver.mjSOL_NEWTON, "cg": mujoco.mjtSolver.mjSOL_CG}
 _CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}
 _INTEGRATORS = {
@@ -48,29 +52,68 @@ class SceneObject(Protocol):
 
 @dataclass(frozen=True)
 class GripperConfig:
-    """The parallel-jaw gripper.
+    """The parallel-jaw gripper and the arm's wrist that carries it.
+
+    The wrist holds the hand (`assets/gripper_2f85.xml`) to the arm's commanded pose (a mocap body)
+    with six position servos in the commanded tool frame. Its figures are a UR5e's: the force and torque limits and the
+    protective stop follow the UR e-Series safety system and the UR5e's tool force/torque sensor
+    (docs/physics.md gives each source); the stiffness is a choice, stiff enough that a 1 kg object
+    held 10 cm off the tool axis turns the hand by less than 0.5 degrees.
 
     Attributes:
         name: which gripper; only the package's `2f85` exists.
-        grip_force: force limit of each finger's servo (N). The 2F-85 grips with 20-235 N; 40 N
-            holds the heaviest default object (0.41 kg) with a safety factor of about 5 at friction
-            0.5 while keeping the pads' penetration, and so the solver's work, small.
-        kp: position gain of the finger servos (N/m); high enough that the force limit, not the gain,
-            sets the grip once a pad touches.
-        weld_timeconst: time constant (s) of the weld that pulls the hand to the wrist target.
+        grip_force: force each pad presses with once closed (N), the limit of the grip servo. The
+            2F-85 grips with 20-235 N; see docs/physics.md for why 60 N.
+        grip_kp: position gain of the grip servo (N per m of pad closure); high enough that the
+            force limit, not the gain, sets the grip once the pads touch.
+        close_speed: speed (m/s) at which the gap between the pads closes; the 2F-85 closes at
+            20-150 mm/s.
+        pad_friction: sliding friction of the rubber pads on any object (explicit contact pairs).
+        pad_torsion: torsional friction of the pads (m): the pad patch resists turning about its
+            normal with this times the normal force.
+        arm_kp: translational stiffness of the wrist servos (N/m).
+        arm_kv: translational damping of the wrist servos (N s/m), near critical for `arm_kp` and
+            the hand's 2.9 kg (the hand and 2 kg of the arm's reflected mass).
+        arm_kp_rot: rotational stiffness of the wrist servos (N m/rad).
+        arm_kv_rot: rotational damping (N m s/rad), near critical for the hand's 0.027 kg m^2 about the tool.
+        arm_force: force limit of each translational wrist servo (N): what the arm can push with.
+        arm_torque: torque limit of each rotational wrist servo (N m).
+        stop_force: protective stop: a wrist force above this (N) before the fingers have closed
+            stops the arm where it is and ends the cell as a failure.
+        stop_torque: the same for the wrist torque (N m).
     """
 
     name: str = "2f85"
-    grip_force: float = 40.0
-    kp: float = 2000.0
-    weld_timeconst: float = 0.02
+    grip_force: float = 60.0
+    grip_kp: float = 5000.0
+    close_speed: float = 0.15
+    pad_friction: float = 1.0
+    pad_torsion: float = 0.005
+    arm_kp: float = 30000.0
+    arm_kv: float = 600.0
+    arm_kp_rot: float = 300.0
+    arm_kv_rot: float = 5.0
+    arm_force: float = 150.0
+    arm_torque: float = 10.0
+    stop_force: float = 100.0
+    stop_torque: float = 6.0
 
     def __post_init__(self):
         if self.name != "2f85":
             raise ValueError(f"gripper.name must be '2f85', got {self.name!r}")
-        for field in ("grip_force", "kp", "weld_timeconst"):
-            if not getattr(self, field) > 0:
-                raise ValueError(f"gripper.{field} must be positive, got {getattr(self, field)}")
+        for f in dataclasses.fields(self):
+            if f.name != "name" and not getattr(self, f.name) > 0:
+                raise ValueError(f"gripper.{f.name} must be positive, got {getattr(self, f.name)}")
+        if not 20.0 <= self.grip_force <= 235.0:
+            raise ValueError(
+                f"gripper.grip_force must lie in the 2F-85's 20-235 N, got {self.grip_force}"
+            )
+        if self.close_speed > 0.15:
+            raise ValueError(
+                f"gripper.close_speed must be at most the 2F-85's 0.15 m/s, got {self.close_speed}"
+            )
+        if self.stop_force >= self.arm_force or self.stop_torque >= self.arm_torque:
+            raise ValueError("gripper.stop_force/stop_torque must lie below arm_force/arm_torque")
 
 
 @dataclass(frozen=True)
@@ -172,7 +215,8 @@ class SceneIndex:
     tcp_site: int
     wrist_mocap: int
     pad_sensors: tuple[int, int]  # sensordata addresses of the two touch sensors
-    finger_actuators: tuple[int, int]
+    grip_actuator: int
+    arm_actuators: tuple[int, ...]  # the wrist servos: x, y, z slides, then rx, ry, rz hinges
 
 
 def gripper_xml() -> str:
@@ -207,10 +251,12 @@ def build_spec(
     opt.impratio = sim.impratio
 
     for act in spec.actuators:
-        act.gainprm[0] = gripper.kp
-        act.biasprm[1] = -gripper.kp
-        act.forcerange = [-gripper.grip_force, gripper.grip_force]
-    spec.equalities[0].solref = [gripper.weld_timeconst, 1.0]
+        if act.name == GRIP_ACTUATOR:
+            _servo(act, gripper.grip_kp, 0.0, gripper.grip_force)
+        elif act.name in ARM_ACTUATORS[:3]:
+            _servo(act, gripper.arm_kp, gripper.arm_kv, gripper.arm_force)
+        else:
+            _servo(act, gripper.arm_kp_rot, gripper.arm_kv_rot, gripper.arm_torque)
 
     world = spec.worldbody
     table = world.add_geom(
@@ -221,6 +267,7 @@ def build_spec(
     )
     table.contype, table.conaffinity = _TABLE_BITS
     table.friction = [sim.table_friction, 0.005, 0.0001]
+    table.priority = 2  # the table's own friction governs its contacts with the object
 
     body = world.add_body(name=OBJECT_BODY)
     body.add_freejoint(name=OBJECT_BODY)
@@ -237,8 +284,20 @@ def build_spec(
         )
         geom.contype, geom.conaffinity = _OBJECT_BITS
         geom.friction = [obj.friction, 0.005, 0.0001]
-        geom.priority = 1  # the object's friction governs its contacts
+        geom.priority = 1  # the object's friction governs its contacts with the palm
         geom.solref = [sim.contact_timeconst, 1.0]
+        # The pads meet the object only here (their collision bits exclude the automatic contact,
+        # which would otherwise double it): rubber on the object, with torsional friction.
+        for pad in PAD_GEOMS:
+            spec.add_pair(
+                name=f"{pad}_{i}",
+                geomname1=pad,
+                geomname2=f"hull_{i}",
+                condim=4,
+                friction=[gripper.pad_friction, gripper.pad_friction, gripper.pad_torsion, 0, 0],
+                solref=[sim.contact_timeconst, 1.0],
+                solreffriction=[sim.contact_timeconst, 1.0],
+            )
     if visual:
         _add_visuals(spec, body, obj)
     return spec
@@ -270,6 +329,13 @@ def build_model(
     return build_spec(obj, gripper, sim, visual).compile()
 
 
+def _servo(act: mujoco.MjsActuator, kp: float, kv: float, limit: float) -> None:
+    act.gainprm[0] = kp
+    act.biasprm[1], act.biasprm[2] = -kp, -kv
+    act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    act.forcerange = [-limit, limit]
+
+
 def scene_index(m: mujoco.MjModel) -> SceneIndex:
     """Looks up the object, hand, tool site, wrist target, touch sensors and finger actuators."""
 
@@ -290,7 +356,8 @@ def scene_index(m: mujoco.MjModel) -> SceneIndex:
         pad_sensors=tuple(
             int(m.sensor_adr[id_(mujoco.mjtObj.mjOBJ_SENSOR, s)]) for s in PAD_SENSORS
         ),
-        finger_actuators=tuple(id_(mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in FINGER_ACTUATORS),
+        grip_actuator=id_(mujoco.mjtObj.mjOBJ_ACTUATOR, GRIP_ACTUATOR),
+        arm_actuators=tuple(id_(mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in ARM_ACTUATORS),
     )
 
 

@@ -1,9 +1,21 @@
-<!-- A 2F-85-class parallel-jaw gripper: our own model (see README.md), not Robotiq's.
+<!-- A 2F-85-class parallel-jaw gripper on an arm's wrist: our own model (see README.md), not Robotiq's.
 
 The hand body's frame is the tool (TCP) frame of docs/architecture.md: origin midway between the
-pads' centres, +z the approach direction (palm towards fingertips), fingers sliding along y. The hand
-has a free joint and follows the mocap body `wrist` through a soft weld, so a blocked approach stops
-or pushes as an arm would. Collision bits: table 1, object 2, gripper 4 (the scene sets the first two).
+pads' centres, +z the approach direction (palm towards fingertips), fingers sliding along y.
+
+The mocap body `wrist` is the arm's commanded tool pose. The hand is a free body held to it by six
+position servos on the site `tcp`, measured against the commanded frame (site transmissions with
+`refsite`): three forces along and three torques about the commanded tool axes. The arm's
+Cartesian stiffness and damping, and its force and torque limits, are their gains and force
+ranges, set by the scene from the gripper config (`scene.build_spec`); the hand's inertial is the
+hand plus the arm's reflected mass and inertia at the tool. (A joint chain hung from the mocap
+would be teleported by it: MuJoCo gives a mocap body no velocity, so friction would not see the
+hand move.)
+
+The fingers are coupled as the 2F-85 linkage couples them: an equality keeps their travels equal,
+and one servo drives the tendon `grip` (the sum of both travels, i.e. how far the pads have closed),
+so both pads press with the servo's force. Collision bits: table 1, object 2, gripper 4, pads 8;
+the pads meet the object only through the explicit contact pairs the scene adds.
 -->
 <mujoco model="gripper_2f85">
   <default>
@@ -13,7 +25,7 @@ or pushes as an arm would. Collision bits: table 1, object 2, gripper 4 (the sce
         <geom contype="0" conaffinity="0" mass="0" group="1" rgba="0.35 0.35 0.38 1"/>
       </default>
       <default class="pad">
-        <geom type="box" size="0.011 0.004 0.019" mass="0.04" rgba="0.1 0.1 0.1 1"/>
+        <geom type="box" size="0.011 0.004 0.019" mass="0.04" contype="8" rgba="0.1 0.1 0.1 1"/>
       </default>
       <default class="finger">
         <joint type="slide" range="0 0.0425" damping="20" armature="0.1" limited="true"/>
@@ -27,9 +39,11 @@ or pushes as an arm would. Collision bits: table 1, object 2, gripper 4 (the sce
     </body>
     <body name="hand" childclass="gripper" gravcomp="1">
       <freejoint name="hand"/>
+      <!-- The hand (0.88 kg) plus 2 kg and 0.02 kg m^2 of the arm's reflected mass and inertia. -->
+      <inertial pos="0 0 -0.05" mass="2.8" diaginertia="0.02 0.02 0.02"/>
       <site name="tcp" size="0.003" rgba="0 1 0 1" group="4"/>
       <!-- Palm: its face 25 mm behind the pads' tops, so a box top stops the hand there. -->
-      <geom name="palm" type="box" size="0.02 0.05 0.012" pos="0 0 -0.056" mass="0.8"/>
+      <geom name="palm" type="box" size="0.02 0.05 0.012" pos="0 0 -0.056"/>
       <geom name="coupling" class="visual" type="cylinder" size="0.035 0.02" pos="0 0 -0.088"/>
       <body name="left_finger" pos="0 0.0425 0" gravcomp="1">
         <joint name="left" class="finger" axis="0 -1 0"/>
@@ -46,15 +60,28 @@ or pushes as an arm would. Collision bits: table 1, object 2, gripper 4 (the sce
     </body>
   </worldbody>
 
+  <tendon>
+    <fixed name="grip">
+      <joint joint="left" coef="1"/>
+      <joint joint="right" coef="1"/>
+    </fixed>
+  </tendon>
+
   <equality>
-    <weld name="wrist" body1="wrist" body2="hand" solref="0.02 1"/>
+    <joint name="coupling" joint1="left" joint2="right" polycoef="0 1 0 0 0" solref="0.008 1"/>
   </equality>
 
-  <!-- Position servos; the scene sets kp and the force limit from the gripper config. The rollout
-       targets past the joint range, so the force limit (not the gain) sets the grip. -->
+  <!-- Position servos; the scene sets gains and force ranges from the gripper config. The wrist
+       servos hold the tool at the commanded frame (ctrl 0): the mocap carries the commanded pose. The grip
+       servo's target ramps past the end of travel, so its force limit (not the gain) sets the grip. -->
   <actuator>
-    <position name="left" joint="left" kp="2000" forcerange="-40 40" ctrlrange="0 0.1"/>
-    <position name="right" joint="right" kp="2000" forcerange="-40 40" ctrlrange="0 0.1"/>
+    <position name="arm_x" site="tcp" refsite="wrist" gear="1 0 0 0 0 0"/>
+    <position name="arm_y" site="tcp" refsite="wrist" gear="0 1 0 0 0 0"/>
+    <position name="arm_z" site="tcp" refsite="wrist" gear="0 0 1 0 0 0"/>
+    <position name="arm_rx" site="tcp" refsite="wrist" gear="0 0 0 1 0 0"/>
+    <position name="arm_ry" site="tcp" refsite="wrist" gear="0 0 0 0 1 0"/>
+    <position name="arm_rz" site="tcp" refsite="wrist" gear="0 0 0 0 0 1"/>
+    <position name="grip" tendon="grip" ctrlrange="0 0.2"/>
   </actuator>
 
   <sensor>

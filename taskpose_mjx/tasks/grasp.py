@@ -3,9 +3,10 @@
 One environment per error cell `eps`: the tool is placed at `inv(pose_from_error(eps)) @ T_og` in the
 object frame (the object resting at the origin, where `scene.settle` finds it at rest), starts
 `pregrasp_offset` back along its approach axis (tool -z), approaches, closes, lifts and holds. The
-wrist target and finger targets at step k are a function of k alone (`schedule`), shared with the
-native implementation in `grasp_native.py`, and so is the classification (`classify`), which takes
-the array module as an argument so that both backends run the same lines.
+wrist and grip targets at step k are a function of k alone (`schedule`) until the arm's protective
+stop fires, shared with the native implementation in `grasp_native.py`, and so is the
+classification (`classify`), which takes the array module as an argument so that both backends run
+the same lines. docs/physics.md describes the protocol and the source of every parameter.
 """
 
 import dataclasses
@@ -38,32 +39,39 @@ _TRAVEL = 0.0425  # finger joint range (m): the pads meet at the end
 
 @dataclass(frozen=True)
 class TaskConfig:
-    """Phases and outcome thresholds of the grasp.
+    """Phases and outcome thresholds of the grasp (docs/physics.md gives the reason for each).
 
     Attributes:
         name: the task's name, `grasp`.
         pregrasp_offset: start this far (m) back along the approach axis from the grasp pose.
         approach_time: seconds to move from the pre-grasp to the grasp pose.
-        close_time: seconds to close the fingers (the servo target ramps over the first 70 %).
+        close_time: seconds from the end of the approach to the lift; the pads close at
+            `gripper.close_speed` within it, and the rest lets the grip force settle.
         lift_time: seconds to raise the wrist target by `lift_height`.
         hold_time: seconds holding still at the top.
         lift_height: how far the wrist target rises (m).
-        lifted_min: the object counts as lifted when its origin ended at least this high (m).
-        slip_translation: unstable when the object moved more than this in the tool frame (m)
-            between the end of closing and the end of the hold.
-        slip_rotation: likewise for its rotation (rad).
+        max_accel: the arm's peak acceleration (m/s^2) that the approach and lift must respect
+            (a smoothstep over distance d in time T peaks at 6 d / T^2).
+        lifted_min: lifted needs the object's centre of mass to end at least this much higher (m).
+        table_clearance: ... and its lowest point at least this far above the table (m).
+        slip_translation: unstable when the grasp point moved more than this in the tool frame
+            (m) between the end of closing and the end of the hold.
+        slip_rotation: likewise for the object's rotation in the hand (rad).
         touch_min: a pad touches the object when its touch sensor reads more than this (N).
-        max_speed: any joint speed above this (m/s or rad/s) counts as a diverged simulation.
+        max_speed: any joint speed above this (m/s or rad/s) at any step means the simulation
+            diverged.
     """
 
     name: str = "grasp"
     pregrasp_offset: float = 0.10
-    approach_time: float = 0.3
-    close_time: float = 0.25
-    lift_time: float = 0.3
-    hold_time: float = 0.15
-    lift_height: float = 0.12
-    lifted_min: float = 0.08
+    approach_time: float = 0.6
+    close_time: float = 0.75
+    lift_time: float = 0.6
+    hold_time: float = 1.0
+    lift_height: float = 0.10
+    max_accel: float = 2.0
+    lifted_min: float = 0.05
+    table_clearance: float = 0.002
     slip_translation: float = 0.01
     slip_rotation: float = 0.1745
     touch_min: float = 0.5
@@ -79,8 +87,17 @@ class TaskConfig:
             raise ValueError(
                 "task.lift_height must be at least 0.1 m (the protocol lifts >= 10 cm)"
             )
+        if self.hold_time < 1.0:
+            raise ValueError("task.hold_time must be at least 1 s (the protocol holds >= 1 s)")
         if self.lifted_min > self.lift_height:
             raise ValueError("task.lifted_min cannot exceed task.lift_height")
+        for phase, dist in (("approach", self.pregrasp_offset), ("lift", self.lift_height)):
+            peak = 6.0 * dist / getattr(self, f"{phase}_time") ** 2
+            if peak > self.max_accel + 1e-9:
+                raise ValueError(
+                    f"task.{phase}_time is too short: its peak acceleration {peak:.2f} m/s^2 "
+                    f"exceeds task.max_accel = {self.max_accel} m/s^2"
+                )
 
 
 @dataclass(frozen=True)
@@ -95,19 +112,22 @@ class GraspConfig:
 
 @dataclass(frozen=True)
 class Schedule:
-    """Controls as a function of the step index (numpy arrays of length `steps`).
+    """Commands as a function of the step index (numpy arrays of length `steps`).
 
     Attributes:
         back: wrist target offset back along the approach axis (m).
         lift: wrist target rise in world z (m).
-        grip: finger servo targets (m of travel each, 0 open).
-        closed_step: the step after which the object's pose in the tool frame is recorded.
+        grip: grip servo target, the pads' closure (m, 0 open).
+        closed_step: the last step before the lift; the object's pose in the tool frame is
+            recorded after it, and the protective stop is armed up to it.
+        hold_step: the first step of the hold; the pose is recorded after it too (creep).
     """
 
     back: np.ndarray
     lift: np.ndarray
     grip: np.ndarray
     closed_step: int
+    hold_step: int
 
     @property
     def steps(self) -> int:
@@ -127,10 +147,14 @@ class RolloutParams:
     corners: jax.Array  # (n, 3) gripper collision box corners, tool frame, open
     object_qpos: jax.Array  # (7,) the object's resting free-joint coordinates (`scene.settle`)
     T_wo: jax.Array  # (4, 4) the same resting pose: the object frame in the world
+    com_z: jax.Array  # () height of the object's centre of mass at rest
+    vertices: jax.Array  # (v, 3) the object's collision hull vertices, object frame
     model: mujoco.MjModel = dataclasses.field(metadata={"static": True})  # warp makes data from it
     index: SceneIndex = dataclasses.field(metadata={"static": True})
     task: TaskConfig = dataclasses.field(metadata={"static": True})
+    gripper: GripperConfig = dataclasses.field(metadata={"static": True})
     closed_step: int = dataclasses.field(metadata={"static": True})
+    hold_step: int = dataclasses.field(metadata={"static": True})
     impl: str = dataclasses.field(metadata={"static": True})
     naconmax: int = dataclasses.field(metadata={"static": True})
     njmax: int = dataclasses.field(metadata={"static": True})
@@ -168,26 +192,39 @@ def config_from_dict(d: Mapping[str, Any]) -> GraspConfig:
     )
 
 
-def schedule(task: TaskConfig, timestep: float, closed: float) -> Schedule:
-    """The phase schedule: wrist offset, lift and finger targets per step.
+def schedule(task: TaskConfig, gripper: GripperConfig, timestep: float) -> Schedule:
+    """The phase schedule: wrist offset, lift and grip targets per step.
 
-    Smoothstep profiles start and end each motion at zero speed, so the hand (which follows the
-    wrist through a soft weld) arrives at the grasp pose nearly at rest before the fingers close.
+    Smoothstep profiles start and end each arm motion at zero speed (peak acceleration
+    6 d / T^2, checked against `task.max_accel`); the grip target closes at `gripper.close_speed`
+    to past the end of travel by `grip_force / grip_kp`, so that the force limit sets the grip on
+    any object, however thin its wall.
 
     Args:
         task: phase durations and heights.
+        gripper: closing speed and grip servo.
         timestep: physics step (s).
-        closed: the finger servo target once closed (m).
-    """
-    n = [max(1, round(t / timestep)) for t in (task.approach_time, task.close_time)]
-    n += [max(1, round(t / timestep)) for t in (task.lift_time, task.hold_time)]
-    n_app, n_close, n_lift, n_hold = n
 
-    def ramp(k: int, ends_at: float = 1.0) -> np.ndarray:
-        s = np.clip(np.arange(1, k + 1) / (ends_at * k), 0.0, 1.0)
+    Raises:
+        ValueError: if the closing does not fit into `task.close_time`.
+    """
+    n_app, n_close, n_lift, n_hold = (
+        max(1, round(t / timestep))
+        for t in (task.approach_time, task.close_time, task.lift_time, task.hold_time)
+    )
+    closed = 2 * _TRAVEL + gripper.grip_force / gripper.grip_kp
+    if closed / gripper.close_speed > task.close_time:
+        raise ValueError(
+            f"task.close_time = {task.close_time} s is shorter than the closing itself "
+            f"({closed / gripper.close_speed:.3f} s at gripper.close_speed)"
+        )
+
+    def ramp(k: int) -> np.ndarray:
+        s = np.arange(1, k + 1) / k
         return s * s * (3.0 - 2.0 * s)
 
-    back = np.concatenate([task.pregrasp_offset * (1.0 - ramp(n_app)), np.zeros(sum(n[1:]))])
+    back = np.concatenate([task.pregrasp_offset * (1.0 - ramp(n_app)), np.zeros(n_close)])
+    back = np.concatenate([back, np.zeros(n_lift + n_hold)])
     lift = np.concatenate(
         [
             np.zeros(n_app + n_close),
@@ -195,9 +232,15 @@ def schedule(task: TaskConfig, timestep: float, closed: float) -> Schedule:
             np.full(n_hold, task.lift_height),
         ]
     )
-    closing = np.clip(np.arange(1, n_close + 1) / (0.7 * n_close), 0.0, 1.0)
-    grip = closed * np.concatenate([np.zeros(n_app), closing, np.ones(n_lift + n_hold)])
-    return Schedule(back=back, lift=lift, grip=grip, closed_step=n_app + n_close - 1)
+    closing = np.minimum(np.arange(1, n_close + 1) * timestep * gripper.close_speed, closed)
+    grip = np.concatenate([np.zeros(n_app), closing, np.full(n_lift + n_hold, closed)])
+    return Schedule(
+        back=back,
+        lift=lift,
+        grip=grip,
+        closed_step=n_app + n_close - 1,
+        hold_step=n_app + n_close + n_lift,
+    )
 
 
 def rollout_params(
@@ -215,10 +258,7 @@ def rollout_params(
     Returns:
         The params pytree (arrays traced, the rest static).
     """
-    # A closed target past the end of travel by force/kp saturates the grip force on any object,
-    # however thin its wall (the joint limit stops the fingers, not the servo).
-    closed = _TRAVEL + cfg.gripper.grip_force / cfg.gripper.kp
-    sched = schedule(cfg.task, cfg.sim.timestep, closed)
+    sched = schedule(cfg.task, cfg.gripper, cfg.sim.timestep)
     idx = scene_index(m)
     q_og = np.zeros(4)
     mujoco.mju_mat2Quat(q_og, np.asarray(T_og, np.float64)[:3, :3].ravel())
@@ -227,6 +267,11 @@ def rollout_params(
     r_wo = np.zeros(9)
     mujoco.mju_quat2Mat(r_wo, rest[3:])
     t_wo[:3, :3], t_wo[:3, 3] = r_wo.reshape(3, 3), rest[:3]
+    com_z = (t_wo[:3, :3] @ m.body_ipos[idx.object_body] + t_wo[:3, 3])[2]
+    geoms = np.flatnonzero(m.geom_bodyid == idx.object_body)
+    vertices = np.concatenate(
+        [_mesh_vertices_in_body(m, g) for g in geoms if m.geom_contype[g] or m.geom_conaffinity[g]]
+    )
     f32 = np.float32
     return RolloutParams(
         T_og=jp.asarray(T_og, f32),
@@ -237,14 +282,27 @@ def rollout_params(
         corners=jp.asarray(gripper_corners(m), f32),
         object_qpos=jp.asarray(rest, f32),
         T_wo=jp.asarray(t_wo, f32),
+        com_z=jp.asarray(com_z, f32),
+        vertices=jp.asarray(vertices, f32),
         model=m,
         index=idx,
         task=cfg.task,
+        gripper=cfg.gripper,
         closed_step=sched.closed_step,
+        hold_step=sched.hold_step,
         impl=impl,
         naconmax=cfg.sim.naconmax * batch_size,
         njmax=cfg.sim.njmax,
     )
+
+
+def _mesh_vertices_in_body(m: mujoco.MjModel, g: int) -> np.ndarray:
+    """A mesh geom's vertices in its body's frame (the compiler recentres meshes on the geom)."""
+    mesh = m.geom_dataid[g]
+    start, n = m.mesh_vertadr[mesh], m.mesh_vertnum[mesh]
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, m.geom_quat[g])
+    return m.mesh_vert[start : start + n] @ rot.reshape(3, 3).T + m.geom_pos[g]
 
 
 def tool_pose(error: ArrayLike, params: RolloutParams) -> tuple[jax.Array, ...]:
@@ -302,32 +360,37 @@ def pregrasp_in_table(pos, rot, corners, offset: float, xp: ModuleType = jp):
     return xp.min(start[2] + corners @ rot[2, :]) < 0.0
 
 
-def object_in_tool(p_tool, r_tool, p_obj, r_obj):
-    """The object's pose in the tool frame as (position (3,), rotation (3, 3))."""
-    return r_tool.T @ (p_obj - p_tool), r_tool.T @ r_obj
-
-
 class Measures(NamedTuple):
-    """What the outcome is decided from, measured at the end of a rollout (MJX or native).
+    """What the outcome is decided from, measured over a rollout (MJX or native).
 
     Attributes:
         in_table: the pre-grasp gripper penetrates the table.
-        finite: every state coordinate stayed finite (and native MuJoCo never reset itself).
-        speed: largest joint speed at the end.
-        rise: how far the object's origin rose from its resting height.
-        touch: (2,) touch sensor readings of the two pads (N).
+        finite: every state coordinate stayed finite at every step (and native MuJoCo raised no
+            warning: it resets a diverged simulation by itself).
+        speed: largest joint speed at any step.
+        stopped: the protective stop fired (wrist force or torque above its threshold before
+            the fingers closed).
+        peak_force: largest wrist force (N) before the fingers closed.
+        rise: how far the object's centre of mass rose from its resting height.
+        clearance: height of the object's lowest hull vertex above the table at the end (m).
+        touch: (2,) touch sensor readings of the two pads at the end (N).
         slip_t: displacement of the grasp point in the tool frame from the end of closing to the
             end (m), see `slip`.
         slip_cos: cosine of the object's rotation in the tool frame over the same interval.
+        creep: displacement of the grasp point in the tool frame over the hold alone (m).
     """
 
     in_table: Any
     finite: Any
     speed: Any
+    stopped: Any
+    peak_force: Any
     rise: Any
+    clearance: Any
     touch: Any
     slip_t: Any
     slip_cos: Any
+    creep: Any
 
 
 def classify(ms: Measures, task: TaskConfig, xp: ModuleType = jp):
@@ -339,17 +402,27 @@ def classify(ms: Measures, task: TaskConfig, xp: ModuleType = jp):
         xp: `numpy` or `jax.numpy`.
 
     Returns:
-        INVALID if the pre-grasp is in the table or the simulation diverged; FAILURE if the object
-        was not lifted; SUCCESS if it was lifted between both pads without slipping or turning
-        beyond the thresholds; UNSTABLE if lifted otherwise.
+        INVALID if the pre-grasp is in the table or the simulation diverged at any step; else
+        FAILURE unless the object was lifted: no protective stop, its centre of mass rose, both
+        pads touch it and it is clear of the table at the end of the hold; then SUCCESS if it
+        neither slipped nor turned in the hand beyond the thresholds, UNSTABLE if it did.
     """
     diverged = xp.logical_or(xp.logical_not(ms.finite), ms.speed > task.max_speed)
     invalid = xp.logical_or(ms.in_table, diverged)
-    lifted = ms.rise >= task.lifted_min
-    held = xp.all(ms.touch > task.touch_min)
+    lifted = (
+        xp.logical_not(ms.stopped)
+        & (ms.rise >= task.lifted_min)
+        & (ms.clearance >= task.table_clearance)
+        & xp.all(ms.touch > task.touch_min)
+    )
     steady = (ms.slip_t <= task.slip_translation) & (ms.slip_cos >= np.cos(task.slip_rotation))
-    code = xp.where(lifted, xp.where(held & steady, SUCCESS, UNSTABLE), FAILURE)
+    code = xp.where(lifted, xp.where(steady, SUCCESS, UNSTABLE), FAILURE)
     return xp.where(invalid, INVALID, code).astype(xp.uint8)
+
+
+def object_in_tool(p_tool, r_tool, p_obj, r_obj):
+    """The object's pose in the tool frame as (position (3,), rotation (3, 3))."""
+    return r_tool.T @ (p_obj - p_tool), r_tool.T @ r_obj
 
 
 def slip(rel_closed, rel_end, xp: ModuleType = jp):
@@ -364,6 +437,17 @@ def slip(rel_closed, rel_end, xp: ModuleType = jp):
     (pc, rc), (pe, re) = rel_closed, rel_end
     moved = xp.linalg.norm(pe - re @ (rc.T @ pc))
     return moved, xp.clip((xp.sum(rc * re) - 1.0) / 2.0, -1.0, 1.0)
+
+
+def wrist_load(actuator_force, idx: SceneIndex, xp: ModuleType = jp):
+    """The force (N) and torque (N m) the wrist servos exert: what the arm's sensor reads."""
+    f = actuator_force[xp.asarray(idx.arm_actuators)]
+    return xp.linalg.norm(f[:3]), xp.linalg.norm(f[3:])
+
+
+def lowest_point(vertices, p_obj, r_obj, xp: ModuleType = jp):
+    """Height of the object's lowest collision vertex at pose (p_obj, r_obj)."""
+    return xp.min(vertices @ r_obj[2, :]) + p_obj[2]
 
 
 def rollout(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> jax.Array:
@@ -382,9 +466,11 @@ def rollout(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> jax.Array
 def measure(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> Measures:
     """Simulates one grasp and returns the measures its outcome is decided from.
 
+    The commands at step k are the schedule's at step k until the protective stop fires; from
+    then on they stay where they were (the arm stops and holds, the gripper keeps its command).
     The data is made inside, as impl=warp requires under vmap. Arguments as for `rollout`.
     """
-    idx = params.index
+    idx, gripper = params.index, params.gripper
     m = params.model
     dx = mjx.make_data(m, impl=params.impl, naconmax=params.naconmax, njmax=params.njmax)
     pos, quat, rot = tool_pose(error, params)
@@ -397,7 +483,7 @@ def measure(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> Measures:
         mocap_pos=dx.mocap_pos.at[idx.wrist_mocap].set(start),
         mocap_quat=dx.mocap_quat.at[idx.wrist_mocap].set(quat),
     )
-    fingers = jp.asarray(idx.finger_actuators)
+    last = params.back.shape[0] - 1
 
     def pose_in_tool(dx):
         return object_in_tool(
@@ -407,33 +493,54 @@ def measure(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> Measures:
             dx.xmat[idx.object_body].reshape(3, 3),
         )
 
-    def step(carry, x):
-        dx, rel = carry
-        back, lift, grip, k = x
+    def step(carry, k):
+        dx, kc, stopped, peak, speed, finite, rel_closed, rel_hold = carry
+        target = wrist_target(pos, rot, params.back[kc], params.lift[kc])
         dx = dx.replace(
-            mocap_pos=dx.mocap_pos.at[idx.wrist_mocap].set(wrist_target(pos, rot, back, lift)),
-            ctrl=dx.ctrl.at[fingers].set(grip),
+            mocap_pos=dx.mocap_pos.at[idx.wrist_mocap].set(target),
+            ctrl=dx.ctrl.at[idx.grip_actuator].set(params.grip[kc]),
         )
         dx = mjx.step(mx, dx)
-        rel = jax.tree.map(
-            lambda new, old: jp.where(k == params.closed_step, new, old), pose_in_tool(dx), rel
+        force, torque = wrist_load(dx.actuator_force, idx)
+        armed = k <= params.closed_step
+        stopped = stopped | (
+            armed & ((force > gripper.stop_force) | (torque > gripper.stop_torque))
         )
-        return (dx, rel), None
+        peak = jp.maximum(peak, jp.where(armed, force, 0.0))
+        speed = jp.maximum(speed, jp.max(jp.abs(dx.qvel)))
+        finite = finite & jp.all(jp.isfinite(dx.qpos)) & jp.all(jp.isfinite(dx.qvel))
+        rel = pose_in_tool(dx)
+        rel_closed = jax.tree.map(
+            lambda new, old: jp.where(k == params.closed_step, new, old), rel, rel_closed
+        )
+        rel_hold = jax.tree.map(
+            lambda new, old: jp.where(k == params.hold_step, new, old), rel, rel_hold
+        )
+        kc = jp.where(stopped, kc, jp.minimum(k + 1, last))
+        return (dx, kc, stopped, peak, speed, finite, rel_closed, rel_hold), None
 
     rel0 = (jp.zeros(3, jp.float32), jp.eye(3, dtype=jp.float32))
-    steps = jp.arange(params.back.shape[0])
-    (dx, rel_closed), _ = jax.lax.scan(
-        step, (dx, rel0), (params.back, params.lift, params.grip, steps)
+    zero = jp.zeros((), jp.float32)
+    carry = (dx, jp.zeros((), jp.int32), jp.array(False), zero, zero, jp.array(True), rel0, rel0)
+    (dx, _, stopped, peak, speed, finite, rel_closed, rel_hold), _ = jax.lax.scan(
+        step, carry, jp.arange(last + 1)
     )
-    slip_t, slip_cos = slip(rel_closed, pose_in_tool(dx))
+    rel_end = pose_in_tool(dx)
+    slip_t, slip_cos = slip(rel_closed, rel_end)
+    creep, _ = slip(rel_hold, rel_end)
+    p_obj, r_obj = dx.xpos[idx.object_body], dx.xmat[idx.object_body].reshape(3, 3)
     return Measures(
         in_table=pregrasp_in_table(pos, rot, params.corners, params.task.pregrasp_offset),
-        finite=jp.all(jp.isfinite(jp.concatenate([dx.qpos, dx.qvel]))),
-        speed=jp.max(jp.abs(dx.qvel)),
-        rise=dx.xpos[idx.object_body, 2] - params.object_qpos[2],
+        finite=finite,
+        speed=speed,
+        stopped=stopped,
+        peak_force=peak,
+        rise=dx.xipos[idx.object_body, 2] - params.com_z,
+        clearance=lowest_point(params.vertices, p_obj, r_obj),
         touch=dx.sensordata[jp.asarray(idx.pad_sensors)],
         slip_t=slip_t,
         slip_cos=slip_cos,
+        creep=creep,
     )
 
 

@@ -45,6 +45,16 @@ def rollout(
     return int(grasp.classify(measure(m, d, pos, quat, rot, params, on_step), params.task, np))
 
 
+_DIVERGENCE_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADCTRL,
+    mujoco.mjtWarning.mjWARN_CONTACTFULL,
+    mujoco.mjtWarning.mjWARN_CNSTRFULL,
+)
+
+
 def measure(
     m: mujoco.MjModel,
     d: mujoco.MjData,
@@ -56,6 +66,8 @@ def measure(
 ) -> grasp.Measures:
     """Simulates one grasp from its perturbed tool pose and returns the measures of its outcome.
 
+    The same protocol as `grasp.measure`, step for step (protective stop included).
+
     Args:
         m: the scene (as for the MJX rollout).
         d: scratch data of `m`; reset here.
@@ -65,7 +77,7 @@ def measure(
         params: `numpy_params(grasp.rollout_params(...))`.
         on_step: called as `on_step(k, d)` after each step k (e.g. to render frames).
     """
-    idx, task = params.index, params.task
+    idx, task, gripper = params.index, params.task, params.gripper
     mujoco.mj_resetData(m, d)
     start = grasp.wrist_target(pos, rot, task.pregrasp_offset, 0.0, np)
     h, o = idx.hand_qpos, idx.object_qpos
@@ -73,27 +85,45 @@ def measure(
     d.qpos[o : o + 7] = params.object_qpos
     d.mocap_pos[idx.wrist_mocap], d.mocap_quat[idx.wrist_mocap] = start, quat
     targets = grasp.wrist_target(pos, rot, params.back[:, None], params.lift[:, None], np)
-    fingers = list(idx.finger_actuators)
-    rel_closed = (np.zeros(3), np.eye(3))
-    for k in range(len(targets)):
-        d.mocap_pos[idx.wrist_mocap] = targets[k]
-        d.ctrl[fingers] = params.grip[k]
+    last = len(targets) - 1
+    kc, stopped, peak, speed, finite = 0, False, 0.0, 0.0, True
+    rel_closed = rel_hold = (np.zeros(3), np.eye(3))
+    for k in range(last + 1):
+        d.mocap_pos[idx.wrist_mocap] = targets[kc]
+        d.ctrl[idx.grip_actuator] = params.grip[kc]
         mujoco.mj_step(m, d)
+        force, torque = grasp.wrist_load(d.actuator_force, idx, np)
+        if k <= params.closed_step:
+            stopped |= bool(force > gripper.stop_force or torque > gripper.stop_torque)
+            peak = max(peak, float(force))
+        speed = max(speed, float(np.max(np.abs(d.qvel))))
+        finite &= bool(np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)))
         if k == params.closed_step:
             rel_closed = _pose_in_tool(d, idx)
+        if k == params.hold_step:
+            rel_hold = _pose_in_tool(d, idx)
+        if not stopped:
+            kc = min(k + 1, last)
         if on_step is not None:
             on_step(k, d)
-    slip_t, slip_cos = grasp.slip(rel_closed, _pose_in_tool(d, idx), np)
+    rel_end = _pose_in_tool(d, idx)
+    slip_t, slip_cos = grasp.slip(rel_closed, rel_end, np)
+    creep, _ = grasp.slip(rel_hold, rel_end, np)
     # MuJoCo resets the data by itself when the accelerations blow up; count that as divergence.
-    reset = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
+    warned = any(d.warning[w].number > 0 for w in _DIVERGENCE_WARNINGS)
+    r_obj = d.xmat[idx.object_body].reshape(3, 3)
     return grasp.Measures(
         in_table=grasp.pregrasp_in_table(pos, rot, params.corners, task.pregrasp_offset, np),
-        finite=bool(np.all(np.isfinite(np.concatenate([d.qpos, d.qvel])))) and not reset,
-        speed=np.max(np.abs(d.qvel)),
-        rise=d.xpos[idx.object_body, 2] - params.object_qpos[2],
+        finite=finite and not warned,
+        speed=speed,
+        stopped=stopped,
+        peak_force=peak,
+        rise=d.xipos[idx.object_body, 2] - params.com_z,
+        clearance=grasp.lowest_point(params.vertices, d.xpos[idx.object_body], r_obj, np),
         touch=d.sensordata[list(idx.pad_sensors)].copy(),
         slip_t=slip_t,
         slip_cos=slip_cos,
+        creep=creep,
     )
 
 
