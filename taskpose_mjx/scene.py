@@ -22,7 +22,7 @@ HAND_BODY = "hand"
 WRIST_BODY = "wrist"
 TCP_SITE = "tcp"
 PAD_SENSORS = ("left_pad", "right_pad")
-PAD_GEOMS = ("left_pad", "right_pad")
+PAD_GEOMS = tuple(f"{side}_bump_{i}" for side in ("left", "right") for i in range(4))
 GRIP_ACTUATOR = "grip"
 ARM_ACTUATORS = ("arm_x", "arm_y", "arm_z", "arm_rx", "arm_ry", "arm_rz")
 STROKE = 0.085  # distance between the pads' inner faces when open (m)
@@ -69,8 +69,6 @@ class GripperConfig:
         close_speed: speed (m/s) at which the gap between the pads closes; the 2F-85 closes at
             20-150 mm/s.
         pad_friction: sliding friction of the rubber pads on any object (explicit contact pairs).
-        pad_torsion: torsional friction of the pads (m): the pad patch resists turning about its
-            normal with this times the normal force.
         arm_kp: translational stiffness of the wrist servos (N/m).
         arm_kv: translational damping of the wrist servos (N s/m), near critical for `arm_kp` and
             the hand's 2.9 kg (the hand and 2 kg of the arm's reflected mass).
@@ -88,7 +86,6 @@ class GripperConfig:
     grip_kp: float = 5000.0
     close_speed: float = 0.15
     pad_friction: float = 1.0
-    pad_torsion: float = 0.005
     arm_kp: float = 30000.0
     arm_kv: float = 600.0
     arm_kp_rot: float = 300.0
@@ -135,6 +132,8 @@ class SimConfig:
         table_friction: sliding friction of the table (the object's own friction wins on its
             contacts, through geom priority).
         contact_timeconst: solref time constant of the object's contacts (s), the contact softness.
+        contact_dmin: solimp impedance of the object's contacts at zero penetration ...
+        contact_dmax: ... and at 1 mm; closer to 1, stiffer and less creep under a steady load.
         impratio: ratio of frictional to normal contact impedance (MuJoCo `opt.impratio`). Above 1
             the soft friction creeps less under a steady load, so a held object does not slide
             out of the pads at the friction it has: at 1 the real bleach bottle (1.1 kg) slid
@@ -149,14 +148,16 @@ class SimConfig:
     batch_size: int = 1024
     workers: int = 0
     timestep: float = 0.004
-    iterations: int = 8
-    ls_iterations: int = 8
+    iterations: int = 20
+    ls_iterations: int = 20
     solver: str = "newton"
-    cone: str = "pyramidal"
+    cone: str = "elliptic"
     integrator: str = "implicitfast"
     table_friction: float = 0.5
-    contact_timeconst: float = 0.02
-    impratio: float = 3.0
+    contact_timeconst: float = 0.01
+    contact_dmin: float = 0.9
+    contact_dmax: float = 0.95
+    impratio: float = 10.0
     naconmax: int = 48
     njmax: int = 256
 
@@ -181,6 +182,9 @@ class SimConfig:
                 raise ValueError(f"sim.{field} must be at least 1, got {getattr(self, field)}")
         if self.workers < 0:
             raise ValueError(f"sim.workers must be >= 0, got {self.workers}")
+        for field in ("contact_dmin", "contact_dmax"):
+            if not 0.0 < getattr(self, field) < 1.0:
+                raise ValueError(f"sim.{field} must lie in (0, 1), got {getattr(self, field)}")
         if self.contact_timeconst < 2 * self.timestep:
             # MuJoCo silently raises a solref time constant below two steps to two steps.
             raise ValueError("sim.contact_timeconst must be at least twice sim.timestep")
@@ -286,17 +290,19 @@ def build_spec(
         geom.friction = [obj.friction, 0.005, 0.0001]
         geom.priority = 1  # the object's friction governs its contacts with the palm
         geom.solref = [sim.contact_timeconst, 1.0]
+        geom.solimp = _solimp(sim)
         # The pads meet the object only here (their collision bits exclude the automatic contact,
-        # which would otherwise double it): rubber on the object, with torsional friction.
+        # which would otherwise double it): rubber on the object.
         for pad in PAD_GEOMS:
             spec.add_pair(
                 name=f"{pad}_{i}",
                 geomname1=pad,
                 geomname2=f"hull_{i}",
-                condim=4,
-                friction=[gripper.pad_friction, gripper.pad_friction, gripper.pad_torsion, 0, 0],
+                condim=3,
+                friction=[gripper.pad_friction, gripper.pad_friction, 0.005, 0.0001, 0.0001],
                 solref=[sim.contact_timeconst, 1.0],
                 solreffriction=[sim.contact_timeconst, 1.0],
+                solimp=_solimp(sim),
             )
     if visual:
         _add_visuals(spec, body, obj)
@@ -327,6 +333,10 @@ def build_model(
 ) -> mujoco.MjModel:
     """Compiles `build_spec(...)`; see there for the arguments."""
     return build_spec(obj, gripper, sim, visual).compile()
+
+
+def _solimp(sim: SimConfig) -> list[float]:
+    return [sim.contact_dmin, sim.contact_dmax, 0.001, 0.5, 2.0]
 
 
 def _servo(act: mujoco.MjsActuator, kp: float, kv: float, limit: float) -> None:
@@ -361,14 +371,18 @@ def scene_index(m: mujoco.MjModel) -> SceneIndex:
     )
 
 
-def gripper_corners(m: mujoco.MjModel) -> np.ndarray:
-    """Corners (n, 3) of the gripper's colliding boxes in the tool frame, fingers open.
+def gripper_corners(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """The gripper's colliding shapes in the tool frame, fingers open, as points and radii.
 
-    The pre-grasp table check transforms these points by the pre-grasp pose: a box is inside the
-    table exactly when one of its corners is below z = 0.
+    Boxes give their eight corners (radius 0), spheres their centre and radius. The pre-grasp
+    table check transforms the points by the pre-grasp pose: a box is inside the table exactly
+    when one of its corners is below z = 0, a sphere when its centre is less than its radius up.
+
+    Returns:
+        Points (n, 3) and radii (n,).
 
     Raises:
-        ValueError: if a colliding gripper geom is not a box.
+        ValueError: if a colliding gripper geom is neither a box nor a sphere.
     """
     d = mujoco.MjData(m)
     idx = scene_index(m)
@@ -376,15 +390,20 @@ def gripper_corners(m: mujoco.MjModel) -> np.ndarray:
     mujoco.mj_kinematics(m, d)
     hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, HAND_BODY)
     signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, -1).T
-    corners = []
+    points, radii = [], []
     for g in range(m.ngeom):
         if m.geom_contype[g] == 0 or m.body_rootid[m.geom_bodyid[g]] != hand:
             continue
-        if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX:
-            raise ValueError(f"gripper geom {g} collides but is not a box")
-        local = signs * m.geom_size[g]
-        corners.append(d.geom_xpos[g] + local @ d.geom_xmat[g].reshape(3, 3).T)
-    return np.concatenate(corners)
+        if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+            local = signs * m.geom_size[g]
+            points.append(d.geom_xpos[g] + local @ d.geom_xmat[g].reshape(3, 3).T)
+            radii.append(np.zeros(8))
+        elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE:
+            points.append(d.geom_xpos[g][None])
+            radii.append(m.geom_size[g, :1])
+        else:
+            raise ValueError(f"gripper geom {g} collides but is neither a box nor a sphere")
+    return np.concatenate(points), np.concatenate(radii)
 
 
 def settle(m: mujoco.MjModel, duration: float = 0.5) -> np.ndarray:

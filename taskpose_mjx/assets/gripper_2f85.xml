@@ -14,8 +14,8 @@ hand move.)
 
 The fingers are coupled as the 2F-85 linkage couples them: an equality keeps their travels equal,
 and one servo drives the tendon `grip` (the sum of both travels, i.e. how far the pads have closed),
-so both pads press with the servo's force. Collision bits: table 1, object 2, gripper 4, pads 8;
-the pads meet the object only through the explicit contact pairs the scene adds.
+so both pads press with the servo's force. Collision bits: table 1, object 2, gripper 4, pad bumps 8;
+the bumps meet the object only through the explicit contact pairs the scene adds.
 -->
 <mujoco model="gripper_2f85">
   <default>
@@ -25,7 +25,13 @@ the pads meet the object only through the explicit contact pairs the scene adds.
         <geom contype="0" conaffinity="0" mass="0" group="1" rgba="0.35 0.35 0.38 1"/>
       </default>
       <default class="pad">
-        <geom type="box" size="0.011 0.004 0.019" mass="0.04" contype="8" rgba="0.1 0.1 0.1 1"/>
+        <geom type="box" size="0.011 0.004 0.019" mass="0.04" contype="0" conaffinity="0" group="1" rgba="0.1 0.1 0.1 1"/>
+      </default>
+      <!-- The pad's contact surface: four rubber bumps (radius 4 mm, the pad's half thickness) at
+           its corners, so every backend sees four contact points per pad and the grip resists
+           turning; MJX's box-mesh collision returns one misplaced point for a pad flat on a face. -->
+      <default class="bump">
+        <geom type="sphere" size="0.004" mass="0" contype="8" conaffinity="1" group="3" rgba="0.1 0.1 0.1 1"/>
       </default>
       <default class="finger">
         <joint type="slide" range="0 0.0425" damping="20" armature="0.1" limited="true"/>
@@ -48,12 +54,20 @@ the pads meet the object only through the explicit contact pairs the scene adds.
       <body name="left_finger" pos="0 0.0425 0" gravcomp="1">
         <joint name="left" class="finger" axis="0 -1 0"/>
         <geom name="left_pad" class="pad" pos="0 0.004 0"/>
+        <geom name="left_bump_0" class="bump" pos="-0.007 0.004 -0.015"/>
+        <geom name="left_bump_1" class="bump" pos="0.007 0.004 -0.015"/>
+        <geom name="left_bump_2" class="bump" pos="-0.007 0.004 0.015"/>
+        <geom name="left_bump_3" class="bump" pos="0.007 0.004 0.015"/>
         <geom name="left_link" class="visual" type="box" size="0.011 0.005 0.0125" pos="0 0.009 -0.0315"/>
         <site name="left_pad" type="box" size="0.0125 0.0055 0.0205" pos="0 0.004 0" rgba="0 0 1 0.2" group="4"/>
       </body>
       <body name="right_finger" pos="0 -0.0425 0" gravcomp="1">
         <joint name="right" class="finger" axis="0 1 0"/>
         <geom name="right_pad" class="pad" pos="0 -0.004 0"/>
+        <geom name="right_bump_0" class="bump" pos="-0.007 -0.004 -0.015"/>
+        <geom name="right_bump_1" class="bump" pos="0.007 -0.004 -0.015"/>
+        <geom name="right_bump_2" class="bump" pos="-0.007 -0.004 0.015"/>
+        <geom name="right_bump_3" class="bump" pos="0.007 -0.004 0.015"/>
         <geom name="right_link" class="visual" type="box" size="0.011 0.005 0.0125" pos="0 -0.009 -0.0315"/>
         <site name="right_pad" type="box" size="0.0125 0.0055 0.0205" pos="0 -0.004 0" rgba="0 0 1 0.2" group="4"/>
       </body>

@@ -144,7 +144,8 @@ class RolloutParams:
     back: jax.Array  # (steps,)
     lift: jax.Array  # (steps,)
     grip: jax.Array  # (steps,)
-    corners: jax.Array  # (n, 3) gripper collision box corners, tool frame, open
+    corners: jax.Array  # (n, 3) gripper collision box corners and sphere centres, tool frame, open
+    radii: jax.Array  # (n,) their radii (0 for box corners)
     object_qpos: jax.Array  # (7,) the object's resting free-joint coordinates (`scene.settle`)
     T_wo: jax.Array  # (4, 4) the same resting pose: the object frame in the world
     com_z: jax.Array  # () height of the object's centre of mass at rest
@@ -260,6 +261,7 @@ def rollout_params(
     """
     sched = schedule(cfg.task, cfg.gripper, cfg.sim.timestep)
     idx = scene_index(m)
+    corners, radii = gripper_corners(m)
     q_og = np.zeros(4)
     mujoco.mju_mat2Quat(q_og, np.asarray(T_og, np.float64)[:3, :3].ravel())
     rest = settle(m)
@@ -279,7 +281,8 @@ def rollout_params(
         back=jp.asarray(sched.back, f32),
         lift=jp.asarray(sched.lift, f32),
         grip=jp.asarray(sched.grip, f32),
-        corners=jp.asarray(gripper_corners(m), f32),
+        corners=jp.asarray(corners, f32),
+        radii=jp.asarray(radii, f32),
         object_qpos=jp.asarray(rest, f32),
         T_wo=jp.asarray(t_wo, f32),
         com_z=jp.asarray(com_z, f32),
@@ -354,10 +357,10 @@ def wrist_target(pos, rot, back, lift, xp: ModuleType = jp):
     return pos - rot[..., :, 2] * back + xp.asarray([0.0, 0.0, 1.0], dtype=pos.dtype) * lift
 
 
-def pregrasp_in_table(pos, rot, corners, offset: float, xp: ModuleType = jp):
+def pregrasp_in_table(pos, rot, corners, radii, offset: float, xp: ModuleType = jp):
     """Whether the open gripper at the pre-grasp pose reaches below the table plane z = 0."""
     start = wrist_target(pos, rot, offset, 0.0, xp)
-    return xp.min(start[2] + corners @ rot[2, :]) < 0.0
+    return xp.min(start[2] + corners @ rot[2, :] - radii) < 0.0
 
 
 class Measures(NamedTuple):
@@ -530,7 +533,9 @@ def measure(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> Measures:
     creep, _ = slip(rel_hold, rel_end)
     p_obj, r_obj = dx.xpos[idx.object_body], dx.xmat[idx.object_body].reshape(3, 3)
     return Measures(
-        in_table=pregrasp_in_table(pos, rot, params.corners, params.task.pregrasp_offset),
+        in_table=pregrasp_in_table(
+            pos, rot, params.corners, params.radii, params.task.pregrasp_offset
+        ),
         finite=finite,
         speed=speed,
         stopped=stopped,

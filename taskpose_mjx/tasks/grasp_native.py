@@ -113,7 +113,9 @@ def measure(
     warned = any(d.warning[w].number > 0 for w in _DIVERGENCE_WARNINGS)
     r_obj = d.xmat[idx.object_body].reshape(3, 3)
     return grasp.Measures(
-        in_table=grasp.pregrasp_in_table(pos, rot, params.corners, task.pregrasp_offset, np),
+        in_table=grasp.pregrasp_in_table(
+            pos, rot, params.corners, params.radii, task.pregrasp_offset, np
+        ),
         finite=finite and not warned,
         speed=speed,
         stopped=stopped,

@@ -5,13 +5,15 @@ impl: auto
 batch_size: 256
 workers: 0
 timestep: 0.004
-iterations: 8
-ls_iterations: 8
+iterations: 20     # Newton (docs/physics.md: the solver study)
+ls_iterations: 20  # fewer let native elliptic-cone steps diverge when the arm pushes
 solver: newton
-cone: pyramidal
+cone: elliptic
 integrator: implicitfast
 table_friction: 0.5
-contact_timeconst: 0.02
-impratio: 3.0   # friction impedance over normal: less creep of a held object
+contact_timeconst: 0.01   # contact softness (s); at least 2 timesteps
+contact_dmin: 0.9
+contact_dmax: 0.95
+impratio: 10.0  # friction impedance over normal: less creep of a held object (docs/physics.md)
 naconmax: 48   # contacts allocated per environment (impl=warp)
 njmax: 256     # constraint rows allocated per environment (impl=warp)

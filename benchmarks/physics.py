@@ -1,0 +1,351 @@
+"""The grasp physics studies of docs/physics.md, in native MuJoCo on the CPU cores.
+
+Subcommands (each writes its raw results as JSON under --out and prints a markdown table):
+
+    python benchmarks/physics.py creep        # creep over the hold at zero error, per setting
+    python benchmarks/physics.py scan         # near-grasp cells: every measure, per object
+    python benchmarks/physics.py thresholds   # slip / turn distributions of the lifted scan cells
+    python benchmarks/physics.py timestep     # outcomes at the timestep and at half of it
+    python benchmarks/physics.py select       # stratified agreement cells -> tests/data/agreement
+
+Objects are the five procedural stand-ins and, with --mesh-dir (default ../shared/ycb when it
+exists), the five real YCB meshes, whose CoACD hulls come from tests/data/coacd.
+"""
+
+import argparse
+import concurrent.futures
+import dataclasses
+import itertools
+import json
+import multiprocessing
+import os
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from taskpose_mjx import objects, scene
+from taskpose_mjx.grid import ErrorGrid
+from taskpose_mjx.tasks import grasp, grasp_native
+
+ROOT = Path(__file__).resolve().parents[1]
+CODES = {1: "failure", 2: "success", 3: "unstable", 4: "invalid"}
+# Near-grasp cells: where outcomes mix. Translations within 2 cm, rotations within 30 degrees.
+NEAR_GRID = dict(
+    t_limits=[0.02] * 3, t_step=0.01, r_limits=[np.radians(30)] * 3, r_step=np.radians(7.5)
+)
+
+
+def object_configs(mesh_dir: Path | None, which: str = "both") -> dict[str, grasp.GraspConfig]:
+    """Grasp configs keyed `name` (stand-in) and `name (real)` (YCB mesh)."""
+    out = {}
+    for name in objects.PROCEDURAL_OBJECTS:
+        cfg = grasp.default_config(name)
+        if which in ("both", "standin"):
+            out[name] = cfg
+        mesh = mesh_dir / objects.YCB_IDS[name] / "textured.obj" if mesh_dir else None
+        if which in ("both", "real") and mesh is not None and mesh.exists():
+            real = dataclasses.replace(cfg.object, mesh=str(mesh))
+            out[f"{name} (real)"] = dataclasses.replace(cfg, object=real)
+    return out
+
+
+def with_sim(cfg: grasp.GraspConfig, **sim) -> grasp.GraspConfig:
+    return dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, **sim))
+
+
+_WORKER: dict = {}
+
+
+def _measure_cells(cfg: grasp.GraspConfig, errors: np.ndarray) -> list[dict]:
+    """Native measures of each error, as plain dicts (with the outcome code)."""
+    key = json.dumps(dataclasses.asdict(cfg), sort_keys=True, default=str)
+    if key not in _WORKER:
+        obj = objects.load_object(cfg.object)
+        m = scene.build_model(obj, cfg.gripper, cfg.sim)
+        params = grasp.rollout_params(cfg, m, obj.T_og, "jax")
+        _WORKER.clear()
+        _WORKER[key] = (m, mujoco.MjData(m), params, grasp_native.numpy_params(params))
+    m, d, params, p = _WORKER[key]
+    poses = grasp_native.tool_poses(errors, params)
+    out = []
+    for i in range(len(errors)):
+        ms = grasp_native.measure(m, d, *(a[i] for a in poses), p)
+        row = {k: np.asarray(v, float).tolist() for k, v in ms._asdict().items()}
+        row["code"] = int(grasp.classify(ms, cfg.task, np))
+        out.append(row)
+    return out
+
+
+def measure_all(
+    cfg: grasp.GraspConfig, errors: np.ndarray, pool: concurrent.futures.Executor | None
+) -> list[dict]:
+    """`_measure_cells` over a pool, in chunks, keeping the order."""
+    errors = np.asarray(errors, float)
+    if pool is None:
+        return _measure_cells(cfg, errors)
+    size = max(1, int(np.ceil(len(errors) / 16)))
+    chunks = [errors[i : i + size] for i in range(0, len(errors), size)]
+    return list(itertools.chain(*pool.map(_measure_cells, [cfg] * len(chunks), chunks)))
+
+
+def _init():
+    os.nice(10)
+
+
+def make_pool(workers: int):
+    if workers <= 1:
+        return None
+    ctx = multiprocessing.get_context("spawn")
+    return concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init)
+
+
+def near_cells(n: int, seed: int) -> np.ndarray:
+    grid = ErrorGrid(**NEAR_GRID)
+    cells = np.random.default_rng(seed).choice(grid.size, min(n, grid.size), replace=False)
+    return grid.errors(np.sort(cells))
+
+
+def write(out: Path, name: str, payload: dict, table: str) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{name}.json").write_text(json.dumps(payload, indent=1))
+    (out / f"{name}.md").write_text(table + "\n")
+    print(table)
+
+
+def cmd_creep(args, pool):
+    """Creep over the hold at zero error, for each cone x impratio x solver x iterations."""
+    cfgs = object_configs(args.mesh_dir)
+    settings = list(
+        itertools.product(
+            args.cones, args.impratios, args.solvers, args.iterations, args.timeconsts,
+            args.impedances,
+        )
+    )
+    rows = []
+    for cone, impratio, solver, iters, tc, imp in settings:
+        dmin, dmax = (float(x) for x in imp.split(":"))
+        sim = dict(
+            cone=cone,
+            impratio=impratio,
+            solver=solver,
+            iterations=iters,
+            ls_iterations=iters,
+            contact_timeconst=tc,
+            contact_dmin=dmin,
+            contact_dmax=dmax,
+        )
+        futures = {
+            label: pool.submit(_measure_cells, with_sim(cfg, **sim), np.zeros((1, 6)))
+            if pool
+            else None
+            for label, cfg in cfgs.items()
+        }
+        for label, cfg in cfgs.items():
+            f = futures[label]
+            (r,) = f.result() if f else _measure_cells(with_sim(cfg, **sim), np.zeros((1, 6)))
+            rows.append({**sim, "object": label, **r})
+    labels = list(cfgs)
+    lines = [
+        "creep over the hold (mm) at zero error; outcome code in brackets",
+        "",
+        "| cone | impratio | solver | iterations | timeconst | dmin:dmax | "
+        + " | ".join(labels)
+        + " | max |",
+        "| --- | ---: | --- | ---: | ---: | --- | "
+        + " | ".join("---:" for _ in labels)
+        + " | ---: |",
+    ]
+    keys = ("cone", "impratio", "solver", "iterations", "contact_timeconst", "imp")
+    for r in rows:
+        r["imp"] = f"{r['contact_dmin']:g}:{r['contact_dmax']:g}"
+    for setting in settings:
+        sel = [r for r in rows if tuple(r[k] for k in keys) == setting]
+        cone, impratio, solver, iters, tc, imp = setting
+        cells = [f"{1e3 * r['creep']:.2f} ({r['code']})" for r in sel]
+        worst = max(1e3 * r["creep"] for r in sel)
+        lines.append(
+            f"| {cone} | {impratio:g} | {solver} | {iters} | {tc:g} | {imp} | "
+            + " | ".join(cells)
+            + f" | {worst:.2f} |"
+        )
+    write(args.out, "creep", {"rows": rows}, "\n".join(lines))
+
+
+def cmd_scan(args, pool):
+    """Every measure of `--cells` random near-grasp cells per object (the other studies' input)."""
+    cfgs = object_configs(args.mesh_dir, args.which)
+    errors = near_cells(args.cells, args.seed)
+    payload = {"grid": NEAR_GRID, "seed": args.seed, "errors": errors.tolist(), "objects": {}}
+    lines = ["| object | cells | failure | success | unstable | invalid | stopped | s/cell |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for label, cfg in cfgs.items():
+        t = time.perf_counter()
+        rows = measure_all(cfg, errors, pool)
+        wall = time.perf_counter() - t
+        payload["objects"][label] = rows
+        codes = np.array([r["code"] for r in rows])
+        stopped = int(sum(r["stopped"] for r in rows))
+        counts = " | ".join(str(int((codes == c).sum())) for c in CODES)
+        lines.append(
+            f"| {label} | {len(rows)} | {counts} | {stopped} | {wall / len(rows):.3f} |"
+        )
+        print(lines[-1], flush=True)
+        write(args.out, f"scan_{args.which}", payload, "\n".join(lines))
+
+
+def _load_scans(out: Path) -> dict:
+    objs = {}
+    errors = None
+    for which in ("standin", "real", "both"):
+        p = out / f"scan_{which}.json"
+        if p.exists():
+            d = json.loads(p.read_text())
+            errors = np.array(d["errors"])
+            objs.update(d["objects"])
+    if errors is None:
+        raise SystemExit(f"no scan_*.json under {out}: run the scan subcommand first")
+    return errors, objs
+
+
+def cmd_thresholds(args, pool):
+    """Slip and in-hand turn of the cells lifted between both pads (before the thresholds)."""
+    _, objs = _load_scans(args.out)
+    task = grasp.TaskConfig()
+    edges_t = np.array([0, 1, 2, 3, 5, 7.5, 10, 15, 20, 30, 50, 1e9])
+    edges_r = np.array([0, 1, 2, 3, 5, 7.5, 10, 15, 20, 30, 45, 1e9])
+    hist = {}
+    for label, rows in objs.items():
+        lifted = [
+            r
+            for r in rows
+            if r["code"] in (2, 3)
+        ]
+        t = np.array([1e3 * r["slip_t"] for r in lifted])
+        rot = np.array([np.degrees(np.arccos(np.clip(r["slip_cos"], -1, 1))) for r in lifted])
+        hist[label] = {
+            "lifted": len(lifted),
+            "slip_mm": np.histogram(t, edges_t)[0].tolist(),
+            "turn_deg": np.histogram(rot, edges_r)[0].tolist(),
+            "slip_mm_values": t.tolist(),
+            "turn_deg_values": rot.tolist(),
+        }
+    def fmt(edges):
+        return [f"{a:g}-{b:g}" if b < 1e8 else f">{a:g}" for a, b in zip(edges[:-1], edges[1:])]
+    lines = [
+        f"lifted cells (both pads, off the table) by slip of the grasp point (mm); thresholds now "
+        f"{1e3 * task.slip_translation:g} mm and {np.degrees(task.slip_rotation):g} deg",
+        "",
+        "| object | lifted | " + " | ".join(fmt(edges_t)) + " |",
+        "| --- | ---: | " + " | ".join("---:" for _ in edges_t[1:]) + " |",
+    ]
+    for label, h in hist.items():
+        lines.append(f"| {label} | {h['lifted']} | " + " | ".join(map(str, h["slip_mm"])) + " |")
+    lines += [
+        "",
+        "the same cells by in-hand turn (deg)",
+        "",
+        "| object | lifted | " + " | ".join(fmt(edges_r)) + " |",
+        "| --- | ---: | " + " | ".join("---:" for _ in edges_r[1:]) + " |",
+    ]
+    for label, h in hist.items():
+        lines.append(f"| {label} | {h['lifted']} | " + " | ".join(map(str, h["turn_deg"])) + " |")
+    write(args.out, "thresholds", hist, "\n".join(lines))
+
+
+def cmd_timestep(args, pool):
+    """Outcomes of the same near-grasp cells at the timestep and at half of it (and iterations)."""
+    cfgs = object_configs(args.mesh_dir, args.which)
+    errors = near_cells(args.cells, args.seed + 1)
+    payload = {"errors": errors.tolist(), "objects": {}}
+    lines = [
+        "| object | cells | base outcomes (F/S/U/I) | variant | changed | changed % | variant outcomes |",
+        "| --- | ---: | --- | --- | ---: | ---: | --- |",
+    ]
+    for label, cfg in cfgs.items():
+        base = np.array([r["code"] for r in measure_all(cfg, errors, pool)])
+        payload["objects"][label] = {"base": base.tolist()}
+        variants = {
+            f"timestep {cfg.sim.timestep / 2:g}": with_sim(
+                cfg,
+                timestep=cfg.sim.timestep / 2,
+            ),
+            f"iterations {2 * cfg.sim.iterations}": with_sim(
+                cfg, iterations=2 * cfg.sim.iterations, ls_iterations=2 * cfg.sim.ls_iterations
+            ),
+        }
+        for name, vcfg in variants.items():
+            if args.only_timestep and not name.startswith("timestep"):
+                continue
+            codes = np.array([r["code"] for r in measure_all(vcfg, errors, pool)])
+            payload["objects"][label][name] = codes.tolist()
+            changed = int((codes != base).sum())
+            cnt = lambda c: "/".join(str(int((c == k).sum())) for k in CODES)  # noqa: E731
+            lines.append(
+                f"| {label} | {len(errors)} | {cnt(base)} | {name} | {changed} "
+                f"| {100 * changed / len(errors):.2f} | {cnt(codes)} |"
+            )
+            print(lines[-1], flush=True)
+        write(args.out, f"timestep_{args.which}", payload, "\n".join(lines))
+
+
+def cmd_select(args, pool):
+    """Stratified agreement cells: `--per-class` native cells of each of failure, success and
+    unstable per object, drawn from the scan (and from wider scans when a class is short)."""
+    errors, objs = _load_scans(args.out)
+    rng = np.random.default_rng(args.seed)
+    dest = ROOT / "tests" / "data" / "agreement"
+    dest.mkdir(parents=True, exist_ok=True)
+    lines = ["| object | failure | success | unstable | invalid | cells |",
+             "| --- | ---: | ---: | ---: | ---: | ---: |"]
+    for label, rows in objs.items():
+        codes = np.array([r["code"] for r in rows])
+        chosen = []
+        for c in (1, 2, 3, 4):
+            idx = np.flatnonzero(codes == c)
+            k = args.per_class if c != 4 else min(args.per_class // 4, len(idx))
+            chosen += sorted(rng.choice(idx, min(k, len(idx)), replace=False).tolist())
+        name = label.replace(" (real)", "_real")
+        data = {
+            "object": label,
+            "source": "benchmarks/physics.py scan + select (native MuJoCo)",
+            "errors": errors[chosen].tolist(),
+            "native": codes[chosen].tolist(),
+        }
+        (dest / f"{name}.json").write_text(json.dumps(data, indent=0))
+        cnt = [int((codes[chosen] == c).sum()) for c in (1, 2, 3, 4)]
+        lines.append(f"| {label} | " + " | ".join(map(str, cnt)) + f" | {len(chosen)} |")
+    print("\n".join(lines))
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("command", choices=["creep", "scan", "thresholds", "timestep", "select"])
+    default_mesh = ROOT.parent / "shared" / "ycb"
+    p.add_argument("--mesh-dir", type=Path, default=default_mesh if default_mesh.exists() else None)
+    p.add_argument("--which", choices=["both", "standin", "real"], default="both")
+    p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "physics")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--cells", type=int, default=600)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--per-class", type=int, default=24)
+    p.add_argument("--only-timestep", action="store_true")
+    p.add_argument("--cones", nargs="+", default=["pyramidal", "elliptic"])
+    p.add_argument("--impratios", type=float, nargs="+", default=[1, 3, 10, 30, 100])
+    p.add_argument("--solvers", nargs="+", default=["newton"])
+    p.add_argument("--iterations", type=int, nargs="+", default=[8])
+    p.add_argument("--timeconsts", type=float, nargs="+", default=[0.02])
+    p.add_argument("--impedances", nargs="+", default=["0.9:0.95"], help="dmin:dmax")
+    args = p.parse_args()
+    os.environ.setdefault("TASKPOSE_CACHE", str(ROOT / "tests" / "data" / "coacd"))
+    pool = make_pool(args.workers)
+    try:
+        globals()[f"cmd_{args.command}"](args, pool)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+
+
+if __name__ == "__main__":
+    main()
