@@ -66,6 +66,8 @@ class GripperConfig:
             2F-85 grips with 20-235 N; see docs/physics.md for why 60 N.
         grip_kp: position gain of the grip servo (N per m of pad closure); high enough that the
             force limit, not the gain, sets the grip once the pads touch.
+        grip_kv: its damping (N s/m), near critical for the fingers, so that they do not
+            overshoot the closing speed.
         close_speed: speed (m/s) at which the gap between the pads closes; the 2F-85 closes at
             20-150 mm/s.
         pad_friction: sliding friction of the rubber pads on any object (explicit contact pairs).
@@ -84,6 +86,7 @@ class GripperConfig:
     name: str = "2f85"
     grip_force: float = 60.0
     grip_kp: float = 5000.0
+    grip_kv: float = 30.0
     close_speed: float = 0.15
     pad_friction: float = 1.0
     arm_kp: float = 30000.0
@@ -256,7 +259,7 @@ def build_spec(
 
     for act in spec.actuators:
         if act.name == GRIP_ACTUATOR:
-            _servo(act, gripper.grip_kp, 0.0, gripper.grip_force)
+            _servo(act, gripper.grip_kp, gripper.grip_kv, gripper.grip_force)
         elif act.name in ARM_ACTUATORS[:3]:
             _servo(act, gripper.arm_kp, gripper.arm_kv, gripper.arm_force)
         else:

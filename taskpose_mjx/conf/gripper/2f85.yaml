@@ -2,7 +2,8 @@
 # docs/physics.md gives the source of every figure.
 name: 2f85
 grip_force: 60.0     # each pad's force once closed (N); the 2F-85 grips with 20-235 N
-grip_kp: 5000.0      # grip servo gain (N per m of pad closure)
+grip_kp: 5000.0      # grip servo gain (N per m of pad closure) ...
+grip_kv: 30.0        # ... and damping (N s/m): the pads never overshoot close_speed
 close_speed: 0.15    # the gap between the pads closes at this speed (m/s); 2F-85: 20-150 mm/s
 pad_friction: 1.0    # rubber pads on the object (explicit contact pairs)
 arm_kp: 30000.0      # wrist servo stiffness (N/m) ...
