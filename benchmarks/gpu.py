@@ -1,12 +1,16 @@
-"""The sweep and scorer on one device, measured against native MuJoCo in the same run.
+"""The sweep on one device, measured against native MuJoCo in the same run.
 
 Installs nothing; runs on any device (on a CPU it is slow, so pass small sizes). Per object:
-native MuJoCo on all host cores over a sample of default-grid cells, MJX (impl auto: warp on an
-NVIDIA GPU) at several batch sizes with compile time apart, the confusion matrix of MJX against
-native on the same cells, and optionally the whole default grid swept into a store, end to end.
+native MuJoCo on all host cores over the stratified agreement cells of tests/data/agreement
+(>= 20 native cells of each of failure, success and unstable, near the grasp) and a sample of
+default-grid cells; MJX (impl auto: warp on an NVIDIA GPU) on the same stratified cells, with
+per-class recall, Cohen's kappa and the confusion matrix; MJX sweep speed at several batch sizes
+with compile time apart; and optionally the whole default grid swept into a store, end to end.
 Prints a markdown table last and writes it (and a JSON of every number) to --out.
 
     python benchmarks/gpu.py --mesh-dir ../shared/ycb --batch-sizes 8192 32768 --full-grid
+    python benchmarks/gpu.py --objects cracker_box --batch-sizes 8 --native-cells 8 \
+        --max-agreement-cells 8   # a CPU smoke run
 """
 
 import argparse
@@ -26,11 +30,12 @@ import yaml
 
 from taskpose_mjx import objects
 from taskpose_mjx.grid import ErrorGrid
-from taskpose_mjx.simulate import MjxSimulator, NativeSimulator
+from taskpose_mjx.simulate import MjxSimulator, NativeSimulator, agreement
 from taskpose_mjx.sweep import run_sweep
 from taskpose_mjx.tasks import grasp
 
 CODES = ("failure", "success", "unstable", "invalid")
+AGREEMENT_DIR = Path(__file__).resolve().parents[1] / "tests" / "data" / "agreement"
 
 
 def default_grid() -> ErrorGrid:
@@ -74,14 +79,26 @@ def confusion(a: np.ndarray, b: np.ndarray) -> list[list[int]]:
     return m.tolist()
 
 
+def stratified_cells(name: str, real: bool, limit: int | None) -> np.ndarray:
+    path = AGREEMENT_DIR / f"{name}{'_real' if real else ''}.json"
+    errors = np.asarray(json.loads(path.read_text())["errors"], float)
+    return errors if limit is None else errors[np.linspace(0, len(errors) - 1, limit).astype(int)]
+
+
+def padded(errors: np.ndarray, b: int) -> np.ndarray:
+    """`errors` repeated up to a multiple of the batch size (codes past len(errors) are dropped)."""
+    return np.resize(errors, (max(1, math.ceil(len(errors) / b)) * b, 6))
+
+
 def measure_object(name: str, args, grid: ErrorGrid, rng: np.random.Generator) -> dict:
     cfg = grasp.default_config(name)
     cfg = dataclasses.replace(cfg, object=object_config(name, args.mesh_dir))
     t0 = time.perf_counter()
     obj = objects.load_object(cfg.object)
     row = {"object": name, "hulls": len(obj.hulls), "load_s": time.perf_counter() - t0}
-    cells = rng.choice(grid.size, size=args.native_cells, replace=False)
-    errors = grid.errors(cells)
+    strat = stratified_cells(name, args.mesh_dir is not None, args.max_agreement_cells)
+    random_cells = grid.errors(rng.choice(grid.size, size=args.native_cells, replace=False))
+    errors = np.concatenate([strat, random_cells])
 
     native_cfg = dataclasses.replace(
         cfg, sim=dataclasses.replace(cfg.sim, backend="native", batch_size=len(errors))
@@ -94,32 +111,40 @@ def measure_object(name: str, args, grid: ErrorGrid, rng: np.random.Generator) -
     row.update(
         workers=native.workers,
         steps_per_cell=steps,
+        native_cells=len(errors),
         native_env_steps_s=len(errors) * steps / native_s,
     )
 
     row["mjx"] = []
-    for b in args.batch_sizes:
+    for i, b in enumerate(args.batch_sizes):
         mjx_cfg = dataclasses.replace(
             cfg, sim=dataclasses.replace(cfg.sim, backend="mjx", batch_size=b)
         )
         sim = MjxSimulator(mjx_cfg, obj)
-        reps = max(1, math.ceil(len(errors) / b))
-        padded = np.resize(errors, (reps * b, 6))
         t0 = time.perf_counter()
-        first, _ = run_batches(sim, padded[:b])
+        first, _ = run_batches(sim, padded(errors, b)[:b])
         compile_s = time.perf_counter() - t0
-        codes, run_s = run_batches(sim, np.resize(errors, (max(2, reps) * b, 6)))
-        rate = len(codes) * steps / run_s
+        codes, run_s = run_batches(sim, padded(errors, b) if len(errors) > b else np.resize(errors, (2 * b, 6)))
         entry = {
             "impl": sim.impl,
             "batch": b,
             "compile_s": compile_s,
-            "env_steps_s": rate,
+            "env_steps_s": len(codes) * steps / run_s,
             "gpu_mem_mib": gpu_memory_used_mib(),
         }
-        agree = codes[: len(errors)] == native_codes
-        entry["agree"] = float(agree.mean())
-        entry["confusion_mjx_vs_native"] = confusion(codes[: len(errors)], native_codes)
+        codes = codes[: len(errors)]
+        if i == 0:
+            # Agreement on the stratified cells (where outcomes mix) and on the random ones.
+            a = agreement(native_codes[: len(strat)], codes[: len(strat)])
+            row["stratified"] = {
+                "cells": len(strat),
+                "native_counts": np.bincount(native_codes[: len(strat)], minlength=5)[1:].tolist(),
+                "recall": a["recall"],
+                "kappa": a["kappa"],
+                "confusion_native_vs_mjx": a["confusion"].tolist(),
+            }
+            row["random_agree"] = float(np.mean(codes[len(strat) :] == native_codes[len(strat) :]))
+            print(json.dumps({"object": name, "stratified": row["stratified"]}), flush=True)
         row["mjx"].append(entry)
         print(json.dumps({"object": name, **entry}), flush=True)
         sim.close()
@@ -144,8 +169,8 @@ def table(rows: list[dict], device: str) -> str:
         f"Device: {device}; jax {jax.__version__}; host cores {os.cpu_count()}",
         "",
         "| object | hulls | native env-steps/s | impl | batch | compile (s) | env-steps/s | x native "
-        "| agree | full grid wall (s) | full grid env-steps/s |",
-        "| --- | ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| full grid wall (s) | full grid env-steps/s |",
+        "| --- | ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for r in rows:
         full = r.get("full_grid")
@@ -155,8 +180,21 @@ def table(rows: list[dict], device: str) -> str:
             lines.append(
                 f"| {r['object']} | {r['hulls']} | {r['native_env_steps_s']:.3g} | {e['impl']} "
                 f"| {e['batch']} | {e['compile_s']:.1f} | {e['env_steps_s']:.3g} "
-                f"| {e['env_steps_s'] / r['native_env_steps_s']:.1f} | {e['agree']:.3f} | {fw} | {fr} |"
+                f"| {e['env_steps_s'] / r['native_env_steps_s']:.1f} | {fw} | {fr} |"
             )
+    lines += [
+        "",
+        "| object | stratified cells (native F/S/U/I) | recall F | recall S | recall U | kappa "
+        "| random cells agree | confusion (rows native 1..4) |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | --- |",
+    ]
+    for r in rows:
+        a = r["stratified"]
+        rec = [f"{a['recall'].get(k, float('nan')):.3f}" for k in (1, 2, 3)]
+        lines.append(
+            f"| {r['object']} | {'/'.join(map(str, a['native_counts']))} | {' | '.join(rec)} "
+            f"| {a['kappa']:.3f} | {r['random_agree']:.3f} | `{a['confusion_native_vs_mjx']}` |"
+        )
     return "\n".join(lines)
 
 
@@ -165,7 +203,8 @@ def main():
     p.add_argument("--objects", nargs="+", default=list(objects.PROCEDURAL_OBJECTS))
     p.add_argument("--mesh-dir", type=Path, default=None, help="YCB folder; else procedural")
     p.add_argument("--batch-sizes", type=int, nargs="+", default=[4096, 16384, 32768])
-    p.add_argument("--native-cells", type=int, default=2048)
+    p.add_argument("--native-cells", type=int, default=2048, help="random default-grid cells")
+    p.add_argument("--max-agreement-cells", type=int, default=None, help="subsample (smoke runs)")
     p.add_argument("--full-grid", action="store_true", help="sweep the default grid per object")
     p.add_argument("--store-dir", default=tempfile.gettempdir())
     p.add_argument("--out", type=Path, default=Path(os.environ.get("OUT", ".")))

@@ -44,6 +44,28 @@ def metadata(cfg: GraspConfig, obj: objects.ObjectModel) -> dict:
     return json.loads(json.dumps(attrs))
 
 
+def agreement(reference: np.ndarray, other: np.ndarray) -> dict:
+    """How well one simulator's outcome codes match a reference's on the same cells.
+
+    Args:
+        reference: (n,) uint8 codes of the reference (native MuJoCo).
+        other: (n,) codes of the simulator under test.
+
+    Returns:
+        `confusion` (4x4 counts, rows reference codes 1..4, columns other), `recall` (per
+        reference class among failure, success and unstable that occurs: the fraction the other
+        simulator gave the same code) and Cohen's `kappa` over the four codes.
+    """
+    reference, other = np.asarray(reference, int), np.asarray(other, int)
+    c = np.zeros((4, 4), int)
+    np.add.at(c, (reference - 1, other - 1), 1)
+    n = c.sum()
+    chance = (c.sum(0) * c.sum(1)).sum() / n**2
+    kappa = (np.trace(c) / n - chance) / (1 - chance) if chance < 1 else 1.0
+    recall = {k: float(c[k - 1, k - 1] / c[k - 1].sum()) for k in (1, 2, 3) if c[k - 1].sum()}
+    return {"confusion": c, "recall": recall, "kappa": float(kappa)}
+
+
 def _check_batch(errors: np.ndarray, batch_size: int) -> np.ndarray:
     errors = np.asarray(errors)
     if errors.shape != (batch_size, 6):

@@ -63,6 +63,9 @@ def test_yaml_defaults_equal_python_defaults():
         ({"object": None, "sim": {"timestep": -0.004}}, "timestep"),
         ({"object": None, "gripper": {"grip_force": -1.0}}, "grip_force"),
         ({"object": None, "task": {"lift_height": 0.05}}, "lift_height"),
+        ({"object": None, "task": {"hold_time": 0.5}}, "hold_time"),
+        ({"object": None, "task": {"approach_time": 0.3}}, "approach_time"),
+        ({"object": None, "gripper": {"grip_force": 300.0}}, "grip_force"),
         ({"task": {}}, "object"),
     ],
 )
@@ -99,11 +102,12 @@ def test_tool_pose_is_inverse_error_times_grasp():
 
 
 def test_schedule_approaches_closes_lifts_and_holds():
-    task = grasp.TaskConfig()
-    s = grasp.schedule(task, 0.004, closed=0.0625)
-    assert s.steps == 250
+    task, gripper = grasp.TaskConfig(), scene.GripperConfig()
+    dt = 0.004
+    s = grasp.schedule(task, gripper, dt)
+    assert s.steps == 738
     assert s.back[0] < task.pregrasp_offset and s.back[0] > 0.99 * task.pregrasp_offset
-    k_app = round(task.approach_time / 0.004)
+    k_app = round(task.approach_time / dt)
     assert s.back[k_app - 1] == 0.0 and np.all(s.back[k_app:] == 0)
     assert (
         np.all(np.diff(s.back) <= 0)
@@ -111,7 +115,13 @@ def test_schedule_approaches_closes_lifts_and_holds():
         and np.all(np.diff(s.grip) >= 0)
     )
     assert np.all(s.grip[:k_app] == 0) and np.all(s.lift[: s.closed_step + 1] == 0)
-    assert s.grip[s.closed_step] == 0.0625 and s.lift[-1] == task.lift_height >= 0.1
+    closed = scene.STROKE + gripper.grip_force / gripper.grip_kp
+    assert s.grip[s.closed_step] == pytest.approx(closed) and s.lift[-1] == task.lift_height >= 0.1
+    # The arm accelerates at most max_accel (2 m/s^2), the pads close at most at close_speed.
+    for motion in (s.back, s.lift):
+        assert np.abs(np.diff(motion, 2)).max() / dt**2 <= task.max_accel * 1.01
+    assert np.diff(s.grip).max() / dt <= gripper.close_speed * (1 + 1e-9)
+    assert (s.steps - s.hold_step) * dt >= 1.0  # a hold of at least a second
 
 
 def _measures(**kw) -> Measures:
@@ -119,10 +129,14 @@ def _measures(**kw) -> Measures:
         in_table=False,
         finite=True,
         speed=0.1,
-        rise=0.11,
-        touch=np.array([40.0, 40.0]),
+        stopped=False,
+        peak_force=10.0,
+        rise=0.1,
+        clearance=0.09,
+        touch=np.array([60.0, 60.0]),
         slip_t=0.002,
         slip_cos=1.0,
+        creep=0.0002,
     )
     return Measures(**{**base, **kw})
 
@@ -131,10 +145,12 @@ def _measures(**kw) -> Measures:
     "kw,code",
     [
         ({}, SUCCESS),
-        ({"rise": 0.01}, FAILURE),
-        ({"touch": np.array([40.0, 0.0])}, UNSTABLE),
-        ({"slip_t": 0.02}, UNSTABLE),
-        ({"slip_cos": np.cos(0.3)}, UNSTABLE),
+        ({"rise": 0.01}, FAILURE),  # e.g. knocked over: its centre of mass did not rise
+        ({"touch": np.array([60.0, 0.0])}, FAILURE),  # a one-pad lift
+        ({"clearance": 0.0}, FAILURE),  # still on the table
+        ({"stopped": True}, FAILURE),  # the protective stop fired
+        ({"slip_t": 0.05}, UNSTABLE),
+        ({"slip_cos": np.cos(0.6)}, UNSTABLE),
         ({"in_table": True}, INVALID),
         ({"finite": False}, INVALID),
         ({"speed": 1e3, "rise": 0.01}, INVALID),
@@ -200,7 +216,8 @@ def test_pregrasp_in_table_is_invalid_never_success():
     cfg = grasp.default_config("cracker_box")
     obj = objects.load_object(cfg.object)
     m = scene.build_model(obj, cfg.gripper, cfg.sim)
-    pad_tip = scene.gripper_corners(m)[:, 2].max()  # deepest point along the approach axis
+    corners, radii = scene.gripper_corners(m)
+    pad_tip = (corners[:, 2] + radii).max()  # deepest point along the approach axis
     # The pre-grasp tool sits pregrasp_offset above the grasp pose; tz lowers it.
     reach = obj.T_og[2, 3] + cfg.task.pregrasp_offset - pad_tip
     errors = np.zeros((3, 6))

@@ -1,128 +1,117 @@
-"""MJX (impl=jax, impl=warp) against native MuJoCo on the same cells of the cracker box grasp."""
+"""MJX (impl=jax, impl=warp) against native MuJoCo on stratified cells where outcomes mix.
+
+The cells of `tests/data/agreement/<object>.json` were drawn by `benchmarks/physics.py scan` and
+`select` (native MuJoCo, near the grasp): at least 20 native cells of each of failure, success and
+unstable per object, and a few invalid ones. The tests simulate them again natively (so a physics
+change that empties a class fails loudly instead of weakening the test) and with MJX, and compare
+per-class recall and Cohen's kappa against the design's bar (recall >= 0.9, kappa >= 0.85).
+"""
 
 import dataclasses
+import json
+import shutil
+from pathlib import Path
 
 import jax
-import jax.numpy as jp
 import mujoco
 import numpy as np
 import pytest
-import yaml
-from mujoco import mjx
 
 from taskpose_mjx import objects, scene, simulate
-from taskpose_mjx.grid import ErrorGrid
 from taskpose_mjx.tasks import grasp, grasp_native
 
-# Cells of every kind: success, both sides of the closing-axis boundary, a turned and a shifted
-# grasp, the 180-degree symmetric grasp, and an invalid pre-grasp.
-CELLS = np.array(
-    [
-        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        [0.02, 0.0, 0.0, 0.0, 0.0, 0.0],
-        [0.0, 0.02, -0.01, 0.0, 0.0, 0.0],
-        [0.0, 0.0, 0.0, 0.2618, 0.0, 0.0],
-        [0.01, 0.0, 0.02, 0.0, 0.0, np.pi],
-        [0.0, 0.0, 0.3, 0.0, 0.0, 0.0],
-    ]
-)
+AGREEMENT = Path(__file__).resolve().parent / "data" / "agreement"
+YCB = Path(__file__).resolve().parents[2] / "shared" / "ycb"
+COACD_CACHE = Path(__file__).resolve().parent / "data" / "coacd"
+# impl=jax compiles for minutes on multi-hull objects on 2 CPU cores: the default suite runs the
+# one-hull box and the four-hull mustard bottle; the GPU runs all five real meshes with warp.
+JAX_OBJECTS = ("cracker_box", "mustard_bottle")
+MIN_PER_CLASS = 20
+CLASSES = (grasp.FAILURE, grasp.SUCCESS, grasp.UNSTABLE)
 
 
-def _cfg(**sim) -> grasp.GraspConfig:
-    cfg = grasp.default_config("cracker_box")
+def _cfg(name: str, real: bool = False, **sim) -> grasp.GraspConfig:
+    cfg = grasp.default_config(name)
+    if real:
+        mesh = YCB / objects.YCB_IDS[name] / "textured.obj"
+        if not mesh.exists():
+            pytest.skip(f"{mesh} is missing (the real YCB meshes live in ../shared/ycb/)")
+        cfg = dataclasses.replace(cfg, object=dataclasses.replace(cfg.object, mesh=str(mesh)))
     return dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, **sim))
 
 
-def _native(cfg, errors):
+def _cells(name: str, real: bool = False) -> np.ndarray:
+    path = AGREEMENT / f"{name}{'_real' if real else ''}.json"
+    return np.asarray(json.loads(path.read_text())["errors"], float)
+
+
+def _native(cfg: grasp.GraspConfig, errors: np.ndarray) -> np.ndarray:
     obj = objects.load_object(cfg.object)
     m = scene.build_model(obj, cfg.gripper, cfg.sim)
     params = grasp.rollout_params(cfg, m, obj.T_og, "jax")
     poses = grasp_native.tool_poses(errors, params)
-    d, p = mujoco.MjData(m), grasp_native.numpy_params(params)
-    ms = [grasp_native.measure(m, d, *(a[i] for a in poses), p) for i in range(len(errors))]
-    return np.array([grasp.classify(x, cfg.task, np) for x in ms]), ms
+    return grasp_native.run_cells(m, mujoco.MjData(m), poses, grasp_native.numpy_params(params))
 
 
-def _confusion(native, other) -> np.ndarray:
-    """Rows: native code 1..4; columns: the other implementation's."""
-    c = np.zeros((4, 4), int)
-    np.add.at(c, (native - 1, other - 1), 1)
-    return c
+def test_agreement_statistics_against_hand_counts():
+    native = np.array([1] * 10 + [2] * 10 + [3] * 10)
+    other = native.copy()
+    other[0], other[10:12] = 2, 3  # one failure read as success, two successes as unstable
+    a = simulate.agreement(native, other)
+    assert a["recall"] == {1: 0.9, 2: 0.8, 3: 1.0}
+    # observed 27/30; chance (9*10 + 9*10 + 12*10) / 900 = 1/3 -> kappa = (0.9 - 1/3) / (2/3)
+    assert a["kappa"] == pytest.approx(0.85)
+    assert simulate.agreement(native, np.ones(30, int))["kappa"] == pytest.approx(0.0)
 
 
-def _grid_cells(n: int, seed: int = 0) -> np.ndarray:
-    conf = grasp.__file__.replace("tasks/grasp.py", "conf/grid/grasp.yaml")
-    with open(conf) as f:
-        grid = ErrorGrid(**yaml.safe_load(f))
-    cells = np.random.default_rng(seed).choice(grid.size, n, replace=False)
-    return grid.errors(cells)
-
-
-def test_jax_matches_native_codes_and_measures():
-    cfg = _cfg(impl="jax")
-    want, ms = _native(cfg, CELLS)
-    np.testing.assert_array_equal(np.unique(want), [1, 2, 4])  # the cells cover three outcomes
-    obj = objects.load_object(cfg.object)
-    m = scene.build_model(obj, cfg.gripper, cfg.sim)
-    params = grasp.rollout_params(cfg, m, obj.T_og, "jax", len(CELLS))
-    mx = mjx.put_model(m, impl="jax")
-    got = jax.jit(jax.vmap(grasp.measure, in_axes=(None, 0, None)))(
-        mx, jp.asarray(CELLS, jp.float32), params
+def _check(native: np.ndarray, got: np.ndarray, label: str) -> None:
+    a = simulate.agreement(native, got)
+    print(f"\n{label}: recall {a['recall']}, kappa {a['kappa']:.3f}")
+    print("rows native 1..4, columns MJX 1..4\n", a["confusion"])
+    counts = np.bincount(native, minlength=5)
+    assert all(counts[k] >= MIN_PER_CLASS for k in CLASSES), (
+        f"{label}: the stored cells no longer hold {MIN_PER_CLASS} native cells of each class "
+        f"({counts[1:].tolist()}); rerun benchmarks/physics.py scan and select"
     )
-    codes = np.asarray(jax.vmap(grasp.classify, in_axes=(0, None))(got, cfg.task))
-    np.testing.assert_array_equal(codes, want)
-    lifted = want == grasp.SUCCESS
-    rise_native = np.array([x.rise for x in ms])
-    np.testing.assert_allclose(np.asarray(got.rise)[lifted], rise_native[lifted], atol=3e-3)
-    touch_native = np.array([x.touch for x in ms])
-    np.testing.assert_allclose(np.asarray(got.touch)[lifted], touch_native[lifted], rtol=0.05)
+    assert min(a["recall"].values()) >= 0.9 and a["kappa"] >= 0.85, a
+
+
+@pytest.mark.parametrize("name", JAX_OBJECTS)
+def test_jax_agrees_with_native_on_stratified_cells(name):
+    errors = _cells(name)
+    native = _native(_cfg(name), errors)
+    got = simulate.simulate(_cfg(name, impl="jax", batch_size=len(errors)), errors)
+    _check(native, got, f"{name} jax")
 
 
 @pytest.mark.slow
-def test_simulate_mjx_matches_its_rollout():
-    """The public batch function pads and batches without changing the outcomes."""
-    codes = simulate.simulate(_cfg(impl="jax", batch_size=4), CELLS)
-    assert codes.dtype == np.uint8
-    np.testing.assert_array_equal(codes, _native(_cfg(), CELLS)[0])
-
-
-def test_jax_agrees_with_native_on_200_grid_cells():
-    # Random default-grid cells are nearly all failures (the next test covers mixed outcomes).
-    errors = _grid_cells(200)
-    want = _native(_cfg(), errors)[0]
-    got = simulate.simulate(_cfg(impl="jax", batch_size=200), errors)
-    print("rows native 1..4, columns jax 1..4\n", _confusion(want, got))
-    assert np.mean(got == want) >= 0.98
-
-
-def test_jax_agrees_with_native_near_the_grasp():
-    """Where outcomes mix (rotations within 15 degrees), the cells jax gets wrong are knife-edge:
-    a pad landing on the box's top edge, or an in-hand turn within a degree of the threshold."""
-    grid = ErrorGrid(
-        t_limits=[0.03] * 3, t_step=0.01, r_limits=[np.radians(15)] * 3, r_step=np.radians(7.5)
-    )
-    errors = grid.errors(np.random.default_rng(1).choice(grid.size, 200, replace=False))
-    want = _native(_cfg(), errors)[0]
-    got = simulate.simulate(_cfg(impl="jax", batch_size=200), errors)
-    print("rows native 1..4, columns jax 1..4\n", _confusion(want, got))
-    assert len(np.unique(want)) >= 3 and np.mean(got == want) >= 0.95
+def test_simulate_mjx_pads_and_batches_without_changing_outcomes():
+    errors = _cells("cracker_box")[::8]
+    one = simulate.simulate(_cfg("cracker_box", impl="jax", batch_size=len(errors)), errors)
+    padded = simulate.simulate(_cfg("cracker_box", impl="jax", batch_size=4), errors)
+    assert padded.dtype == np.uint8
+    np.testing.assert_array_equal(padded, one)
 
 
 @pytest.mark.slow
 def test_warp_on_cpu_matches_native_on_a_few_cells():
     pytest.importorskip("mujoco_warp")
-    cells = CELLS[[0, 1, 5]]
-    got = simulate.simulate(_cfg(impl="warp", batch_size=3), cells)
-    np.testing.assert_array_equal(got, _native(_cfg(), cells)[0])
+    cells = _cells("cracker_box")[::16]
+    got = simulate.simulate(_cfg("cracker_box", impl="warp", batch_size=len(cells)), cells)
+    np.testing.assert_array_equal(got, _native(_cfg("cracker_box"), cells))
 
 
 @pytest.mark.gpu
-def test_warp_agrees_with_native_on_200_grid_cells():
+@pytest.mark.parametrize("name", objects.PROCEDURAL_OBJECTS)
+def test_warp_agrees_with_native_on_real_meshes(name, tmp_path, monkeypatch):
     pytest.importorskip("mujoco_warp")
     if jax.default_backend() != "gpu":
         pytest.skip("needs an NVIDIA GPU")
-    errors = _grid_cells(200)
-    want = _native(_cfg(), errors)[0]
-    got = simulate.simulate(_cfg(impl="warp", batch_size=200), errors)
-    print("rows native 1..4, columns warp 1..4\n", _confusion(want, got))
-    assert np.mean(got == want) >= 0.98
+    shutil.copytree(COACD_CACHE, tmp_path / "coacd")
+    monkeypatch.setenv("TASKPOSE_CACHE", str(tmp_path / "coacd"))
+    errors = _cells(name, real=True)
+    native = _native(_cfg(name, real=True), errors)
+    got = simulate.simulate(
+        _cfg(name, real=True, impl="warp", batch_size=len(errors)), errors
+    )
+    _check(native, got, f"{name} (real) warp")
