@@ -124,7 +124,9 @@ def measure_object(name: str, args, grid: ErrorGrid, rng: np.random.Generator) -
         t0 = time.perf_counter()
         first, _ = run_batches(sim, padded(errors, b)[:b])
         compile_s = time.perf_counter() - t0
-        codes, run_s = run_batches(sim, padded(errors, b) if len(errors) > b else np.resize(errors, (2 * b, 6)))
+        codes, run_s = run_batches(
+            sim, padded(errors, b) if len(errors) > b else np.resize(errors, (2 * b, 6))
+        )
         entry = {
             "impl": sim.impl,
             "batch": b,

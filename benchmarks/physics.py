@@ -35,6 +35,10 @@ CODES = {1: "failure", 2: "success", 3: "unstable", 4: "invalid"}
 NEAR_GRID = dict(
     t_limits=[0.02] * 3, t_step=0.01, r_limits=[np.radians(30)] * 3, r_step=np.radians(7.5)
 )
+# Where a class is short near the grasp (unstable cells are rare): the default grid's own range.
+WIDE_GRID = dict(
+    t_limits=[0.03] * 3, t_step=0.01, r_limits=[np.radians(45)] * 3, r_step=np.radians(15)
+)
 
 
 def object_configs(mesh_dir: Path | None, which: str = "both") -> dict[str, grasp.GraspConfig]:
@@ -101,8 +105,8 @@ def make_pool(workers: int):
     return concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init)
 
 
-def near_cells(n: int, seed: int) -> np.ndarray:
-    grid = ErrorGrid(**NEAR_GRID)
+def near_cells(n: int, seed: int, wide: bool = False) -> np.ndarray:
+    grid = ErrorGrid(**(WIDE_GRID if wide else NEAR_GRID))
     cells = np.random.default_rng(seed).choice(grid.size, min(n, grid.size), replace=False)
     return grid.errors(np.sort(cells))
 
@@ -119,7 +123,11 @@ def cmd_creep(args, pool):
     cfgs = object_configs(args.mesh_dir)
     settings = list(
         itertools.product(
-            args.cones, args.impratios, args.solvers, args.iterations, args.timeconsts,
+            args.cones,
+            args.impratios,
+            args.solvers,
+            args.iterations,
+            args.timeconsts,
             args.impedances,
         )
     )
@@ -176,10 +184,15 @@ def cmd_creep(args, pool):
 def cmd_scan(args, pool):
     """Every measure of `--cells` random near-grasp cells per object (the other studies' input)."""
     cfgs = object_configs(args.mesh_dir, args.which)
-    errors = near_cells(args.cells, args.seed)
-    payload = {"grid": NEAR_GRID, "seed": args.seed, "errors": errors.tolist(), "objects": {}}
-    lines = ["| object | cells | failure | success | unstable | invalid | stopped | s/cell |",
-             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    if args.objects:
+        cfgs = {k: v for k, v in cfgs.items() if k in args.objects}
+    errors = near_cells(args.cells, args.seed + 7 * args.wide, args.wide)
+    grid = WIDE_GRID if args.wide else NEAR_GRID
+    payload = {"grid": grid, "seed": args.seed, "errors": errors.tolist(), "objects": {}}
+    lines = [
+        "| object | cells | failure | success | unstable | invalid | stopped | s/cell |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
     for label, cfg in cfgs.items():
         t = time.perf_counter()
         rows = measure_all(cfg, errors, pool)
@@ -188,23 +201,34 @@ def cmd_scan(args, pool):
         codes = np.array([r["code"] for r in rows])
         stopped = int(sum(r["stopped"] for r in rows))
         counts = " | ".join(str(int((codes == c).sum())) for c in CODES)
-        lines.append(
-            f"| {label} | {len(rows)} | {counts} | {stopped} | {wall / len(rows):.3f} |"
-        )
+        lines.append(f"| {label} | {len(rows)} | {counts} | {stopped} | {wall / len(rows):.3f} |")
         print(lines[-1], flush=True)
-        write(args.out, f"scan_{args.which}", payload, "\n".join(lines))
+        write(
+            args.out, f"{'wide' if args.wide else 'scan'}_{args.which}", payload, "\n".join(lines)
+        )
 
 
-def _load_scans(out: Path) -> dict:
-    objs = {}
-    errors = None
+def _reclassify(rows: list[dict]) -> list[dict]:
+    """The rows' codes under the current thresholds (the scan stores every measure)."""
+    task = grasp.TaskConfig()
+    fields = grasp.Measures._fields
+    for r in rows:
+        ms = grasp.Measures(**{f: np.asarray(r[f]) for f in fields})
+        r["code"] = int(grasp.classify(ms, task, np))
+    return rows
+
+
+def _load_scans(out: Path, prefix: str = "scan") -> tuple[dict, dict]:
+    """Errors and rows per object label, from every `<prefix>_*.json` under `out`."""
+    errors, objs = {}, {}
     for which in ("standin", "real", "both"):
-        p = out / f"scan_{which}.json"
+        p = out / f"{prefix}_{which}.json"
         if p.exists():
             d = json.loads(p.read_text())
-            errors = np.array(d["errors"])
-            objs.update(d["objects"])
-    if errors is None:
+            for label, rows in d["objects"].items():
+                errors[label] = np.array(d["errors"])[: len(rows)]
+                objs[label] = _reclassify(rows)
+    if not objs and prefix == "scan":
         raise SystemExit(f"no scan_*.json under {out}: run the scan subcommand first")
     return errors, objs
 
@@ -217,11 +241,7 @@ def cmd_thresholds(args, pool):
     edges_r = np.array([0, 1, 2, 3, 5, 7.5, 10, 15, 20, 30, 45, 1e9])
     hist = {}
     for label, rows in objs.items():
-        lifted = [
-            r
-            for r in rows
-            if r["code"] in (2, 3)
-        ]
+        lifted = [r for r in rows if r["code"] in (2, 3)]
         t = np.array([1e3 * r["slip_t"] for r in lifted])
         rot = np.array([np.degrees(np.arccos(np.clip(r["slip_cos"], -1, 1))) for r in lifted])
         hist[label] = {
@@ -231,8 +251,10 @@ def cmd_thresholds(args, pool):
             "slip_mm_values": t.tolist(),
             "turn_deg_values": rot.tolist(),
         }
+
     def fmt(edges):
-        return [f"{a:g}-{b:g}" if b < 1e8 else f">{a:g}" for a, b in zip(edges[:-1], edges[1:])]
+        return [f"{a:g}-{b:g}" if b < 1e8 else f">{a:g}" for a, b in itertools.pairwise(edges)]
+
     lines = [
         f"lifted cells (both pads, off the table) by slip of the grasp point (mm); thresholds now "
         f"{1e3 * task.slip_translation:g} mm and {np.degrees(task.slip_rotation):g} deg",
@@ -292,31 +314,46 @@ def cmd_timestep(args, pool):
 
 def cmd_select(args, pool):
     """Stratified agreement cells: `--per-class` native cells of each of failure, success and
-    unstable per object, drawn from the scan (and from wider scans when a class is short)."""
+    unstable per object, drawn from the scan, topped up from the wide scan (`scan --wide`) where
+    a class is short, and a few invalid ones when there are any."""
     errors, objs = _load_scans(args.out)
+    wide_errors, wide = _load_scans(args.out, "wide")
     rng = np.random.default_rng(args.seed)
     dest = ROOT / "tests" / "data" / "agreement"
     dest.mkdir(parents=True, exist_ok=True)
-    lines = ["| object | failure | success | unstable | invalid | cells |",
-             "| --- | ---: | ---: | ---: | ---: | ---: |"]
+    lines = [
+        "| object | failure | success | unstable | invalid | cells | from the wide scan |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
     for label, rows in objs.items():
-        codes = np.array([r["code"] for r in rows])
-        chosen = []
+        pool_e = [errors[label]]
+        codes = [np.array([r["code"] for r in rows])]
+        if label in wide:
+            pool_e.append(wide_errors[label])
+            codes.append(np.array([r["code"] for r in wide[label]]))
+        chosen_e, chosen_c, topped = [], [], 0
         for c in (1, 2, 3, 4):
-            idx = np.flatnonzero(codes == c)
-            k = args.per_class if c != 4 else min(args.per_class // 4, len(idx))
-            chosen += sorted(rng.choice(idx, min(k, len(idx)), replace=False).tolist())
+            want = args.per_class if c != 4 else args.per_class // 4
+            for i, (e, k) in enumerate(zip(pool_e, codes, strict=True)):
+                idx = np.flatnonzero(k == c)
+                take = sorted(rng.choice(idx, min(want, len(idx)), replace=False).tolist())
+                chosen_e += e[take].tolist()
+                chosen_c += k[take].tolist()
+                topped += len(take) if i else 0
+                want -= len(take)
         name = label.replace(" (real)", "_real")
         data = {
             "object": label,
-            "source": "benchmarks/physics.py scan + select (native MuJoCo)",
-            "errors": errors[chosen].tolist(),
-            "native": codes[chosen].tolist(),
+            "source": "benchmarks/physics.py scan (+ scan --wide) and select, native MuJoCo",
+            "errors": chosen_e,
+            "native": chosen_c,
         }
-        (dest / f"{name}.json").write_text(json.dumps(data, indent=0))
-        cnt = [int((codes[chosen] == c).sum()) for c in (1, 2, 3, 4)]
-        lines.append(f"| {label} | " + " | ".join(map(str, cnt)) + f" | {len(chosen)} |")
-    print("\n".join(lines))
+        (dest / f"{name}.json").write_text(json.dumps(data))
+        cnt = [chosen_c.count(c) for c in (1, 2, 3, 4)]
+        lines.append(
+            f"| {label} | " + " | ".join(map(str, cnt)) + f" | {len(chosen_c)} | {topped} |"
+        )
+    write(args.out, "select", {}, "\n".join(lines))
 
 
 def main():
@@ -331,6 +368,8 @@ def main():
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--per-class", type=int, default=24)
     p.add_argument("--only-timestep", action="store_true")
+    p.add_argument("--wide", action="store_true", help="scan: the wide grid, to top classes up")
+    p.add_argument("--objects", nargs="+", default=None, help="scan: only these object labels")
     p.add_argument("--cones", nargs="+", default=["pyramidal", "elliptic"])
     p.add_argument("--impratios", type=float, nargs="+", default=[1, 3, 10, 30, 100])
     p.add_argument("--solvers", nargs="+", default=["newton"])

@@ -237,3 +237,80 @@ def test_metadata_is_json_safe_and_complete():
     np.testing.assert_allclose(attrs["T_ot"], obj.T_og)
     assert attrs["sim"]["timestep"] == cfg.sim.timestep
     assert json.loads(json.dumps(attrs)) == attrs
+
+
+# Named physical cases (docs/physics.md), through the native simulator on stand-ins and meshes.
+
+
+def _maybe_real(name: str, real: bool, tmp_path, monkeypatch) -> grasp.GraspConfig:
+    cfg = grasp.default_config(name)
+    if not real:
+        return cfg
+    mesh = YCB / objects.YCB_IDS[name] / "textured.obj"
+    if not mesh.exists():
+        pytest.skip(f"{mesh} is missing (the real YCB meshes live in ../shared/ycb/)")
+    shutil.copytree(COACD_CACHE, tmp_path / "coacd")
+    monkeypatch.setenv("TASKPOSE_CACHE", str(tmp_path / "coacd"))
+    return dataclasses.replace(cfg, object=dataclasses.replace(cfg.object, mesh=str(mesh)))
+
+
+@pytest.mark.parametrize("real", [False, True], ids=["standin", "real"])
+def test_pads_over_a_side_wider_than_the_stroke_are_never_accepted(real, tmp_path, monkeypatch):
+    """Turned 90 degrees about the approach axis, the fingers close across the cracker box's
+    158 mm side (the stroke is 85 mm): the pads land on its top, the arm stops, and no such cell
+    is a success or an unstable success, whatever the small shift or tilt. (The bottles, turned,
+    are held by their narrower shoulders at the pads' height: not such a case.)"""
+    cfg = _maybe_real("cracker_box", real, tmp_path, monkeypatch)
+    obj = objects.load_object(cfg.object)
+    closing = obj.T_og[:3, 1]
+    assert obj.extents[int(np.argmax(np.abs(closing)))] < scene.STROKE  # the grasp's own side fits
+    errors = np.array(
+        [
+            [tx, ty, tz, rx, 0.0, rz]
+            for rz in (np.pi / 2, -np.pi / 2)
+            for tx, ty in ((0.0, 0.0), (0.01, -0.01), (-0.01, 0.01))
+            for tz in (-0.01, 0.0, 0.01)
+            for rx in (0.0, 0.13)
+        ]
+    )
+    codes = native_codes(cfg, errors)
+    assert not np.isin(codes, [SUCCESS, UNSTABLE]).any(), errors[
+        np.isin(codes, [SUCCESS, UNSTABLE])
+    ]
+
+
+@pytest.mark.parametrize("real", [False, True], ids=["standin", "real"])
+def test_a_pad_landing_on_the_top_never_pushes_harder_than_the_arm_can(real, tmp_path, monkeypatch):
+    """A closing-axis error of 2 cm lands a pad on the cracker box's top face: the protective stop
+    fires, the cell fails, and the force between gripper and box never exceeds the arm's limit."""
+    cfg = _maybe_real("cracker_box", real, tmp_path, monkeypatch)
+    obj = objects.load_object(cfg.object)
+    m = scene.build_model(obj, cfg.gripper, cfg.sim)
+    params = grasp.rollout_params(cfg, m, obj.T_og, "jax")
+    axis = int(np.argmax(np.abs(obj.T_og[:3, 1])))  # the closing axis in the object frame
+    error = np.zeros((1, 6))
+    error[0, axis] = 0.02
+    body = params.index.object_body
+    peak = []
+
+    def gripper_on_object(k, d):
+        total = 0.0
+        force = np.zeros(6)
+        for i in range(d.ncon):
+            bodies = m.geom_bodyid[d.contact.geom[i]]
+            if (body in bodies) and (0 not in bodies):  # gripper-object, not the table's
+                mujoco.mj_contactForce(m, d, i, force)
+                total += force[0]
+        peak.append(total)
+
+    poses = grasp_native.tool_poses(error, params)
+    ms = grasp_native.measure(
+        m,
+        mujoco.MjData(m),
+        *(a[0] for a in poses),
+        grasp_native.numpy_params(params),
+        gripper_on_object,
+    )
+    assert ms.stopped and grasp.classify(ms, cfg.task, np) == FAILURE
+    assert max(peak) > 0.5 * cfg.gripper.stop_force  # it did push, ...
+    assert max(peak) <= cfg.gripper.arm_force  # ... never past what the arm can

@@ -111,7 +111,5 @@ def test_warp_agrees_with_native_on_real_meshes(name, tmp_path, monkeypatch):
     monkeypatch.setenv("TASKPOSE_CACHE", str(tmp_path / "coacd"))
     errors = _cells(name, real=True)
     native = _native(_cfg(name, real=True), errors)
-    got = simulate.simulate(
-        _cfg(name, real=True, impl="warp", batch_size=len(errors)), errors
-    )
+    got = simulate.simulate(_cfg(name, real=True, impl="warp", batch_size=len(errors)), errors)
     _check(native, got, f"{name} (real) warp")

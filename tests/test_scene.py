@@ -109,7 +109,9 @@ def test_physics_options_come_from_the_sim_config(box_model):
     assert m.opt.impratio == 7.0
     assert m.opt.solver == mujoco.mjtSolver.mjSOL_CG
     assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
-    np.testing.assert_allclose(m.actuator_forcerange, [[-120, 120]] * 3 + [[-8, 8]] * 3 + [[-30, 30]])
+    np.testing.assert_allclose(
+        m.actuator_forcerange, [[-120, 120]] * 3 + [[-8, 8]] * 3 + [[-30, 30]]
+    )
     np.testing.assert_allclose(m.pair_solref[:, 0], sim.contact_timeconst)
 
 
