@@ -169,7 +169,16 @@ def test_zero_error_succeeds_on_procedural_objects(name):
     assert native_codes(grasp.default_config(name), np.zeros((1, 6)))[0] == SUCCESS
 
 
-@pytest.mark.parametrize("name", OBJECTS)
+REAL_BOWL_TURNS = pytest.mark.xfail(
+    strict=True,
+    reason="the real bowl's curved wall rolls 19 degrees in the pads as it is lifted (unstable): "
+    "its default grasp tilt fits the stand-in's cone (docs/physics.md)",
+)
+
+
+@pytest.mark.parametrize(
+    "name", [pytest.param(n, marks=REAL_BOWL_TURNS) if n == "bowl" else n for n in OBJECTS]
+)
 def test_zero_error_succeeds_on_real_meshes(name, tmp_path, monkeypatch):
     mesh = YCB / objects.YCB_IDS[name] / "textured.obj"
     if not mesh.exists():

@@ -23,8 +23,9 @@ from taskpose_mjx.tasks import grasp, grasp_native
 AGREEMENT = Path(__file__).resolve().parent / "data" / "agreement"
 YCB = Path(__file__).resolve().parents[2] / "shared" / "ycb"
 COACD_CACHE = Path(__file__).resolve().parent / "data" / "coacd"
-# impl=jax compiles for minutes on multi-hull objects on 2 CPU cores: the default suite runs the
-# one-hull box and the four-hull mustard bottle; the GPU runs all five real meshes with warp.
+# impl=jax compiles for minutes on multi-hull objects on 2 CPU cores and runs a stratified set in
+# about nine minutes: the slow set runs the one-hull box and the four-hull mustard bottle; the GPU
+# runs all five real meshes with warp.
 JAX_OBJECTS = ("cracker_box", "mustard_bottle")
 MIN_PER_CLASS = 20
 CLASSES = (grasp.FAILURE, grasp.SUCCESS, grasp.UNSTABLE)
@@ -76,6 +77,27 @@ def _check(native: np.ndarray, got: np.ndarray, label: str) -> None:
     assert min(a["recall"].values()) >= 0.9 and a["kappa"] >= 0.85, a
 
 
+# Clear cells of the cracker box: the nominal grasp (success), a 2 cm closing-axis error (a pad on
+# the top: the protective stop, failure) and a pre-grasp inside the table (invalid).
+CLEAR_CELLS = np.array(
+    [
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [0.02, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [0.0, 0.0, 0.3, 0.0, 0.0, 0.0],
+    ]
+)
+
+
+def test_jax_matches_native_on_clear_cells():
+    """A quick check in the default suite (the stratified comparison below takes about nine
+    minutes per object on two cores)."""
+    native = _native(_cfg("cracker_box"), CLEAR_CELLS)
+    np.testing.assert_array_equal(native, [grasp.SUCCESS, grasp.FAILURE, grasp.INVALID])
+    got = simulate.simulate(_cfg("cracker_box", impl="jax", batch_size=3), CLEAR_CELLS)
+    np.testing.assert_array_equal(got, native)
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("name", JAX_OBJECTS)
 def test_jax_agrees_with_native_on_stratified_cells(name):
     errors = _cells(name)
