@@ -186,7 +186,10 @@ def cmd_scan(args, pool):
     cfgs = object_configs(args.mesh_dir, args.which)
     if args.objects:
         cfgs = {k: v for k, v in cfgs.items() if k in args.objects}
-    errors = near_cells(args.cells, args.seed + 7 * args.wide, args.wide)
+    # A top-up scan (more near-grasp cells, or the wide grid) feeds `select` where a class is
+    # short; it draws other cells than the main scan.
+    topup = args.wide or args.topup
+    errors = near_cells(args.cells, args.seed + 7 * topup, args.wide)
     grid = WIDE_GRID if args.wide else NEAR_GRID
     payload = {"grid": grid, "seed": args.seed, "errors": errors.tolist(), "objects": {}}
     lines = [
@@ -314,15 +317,15 @@ def cmd_timestep(args, pool):
 
 def cmd_select(args, pool):
     """Stratified agreement cells: `--per-class` native cells of each of failure, success and
-    unstable per object, drawn from the scan, topped up from the wide scan (`scan --wide`) where
-    a class is short, and a few invalid ones when there are any."""
+    unstable per object, drawn from the scan, topped up from the top-up scans (`scan --topup`,
+    `scan --wide`) where a class is short, and a few invalid ones when there are any."""
     errors, objs = _load_scans(args.out)
-    wide_errors, wide = _load_scans(args.out, "wide")
+    wide_errors, wide = _load_scans(args.out, "topup")
     rng = np.random.default_rng(args.seed)
     dest = ROOT / "tests" / "data" / "agreement"
     dest.mkdir(parents=True, exist_ok=True)
     lines = [
-        "| object | failure | success | unstable | invalid | cells | from the wide scan |",
+        "| object | failure | success | unstable | invalid | cells | from the top-up scan |",
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for label, rows in objs.items():
@@ -369,6 +372,7 @@ def main():
     p.add_argument("--per-class", type=int, default=24)
     p.add_argument("--only-timestep", action="store_true")
     p.add_argument("--wide", action="store_true", help="scan: the wide grid, to top classes up")
+    p.add_argument("--topup", action="store_true", help="scan: more near cells, to top up")
     p.add_argument("--objects", nargs="+", default=None, help="scan: only these object labels")
     p.add_argument("--cones", nargs="+", default=["pyramidal", "elliptic"])
     p.add_argument("--impratios", type=float, nargs="+", default=[1, 3, 10, 30, 100])

@@ -73,7 +73,7 @@ class TaskConfig:
     lifted_min: float = 0.05
     table_clearance: float = 0.002
     slip_translation: float = 0.01
-    slip_rotation: float = 0.2618
+    slip_rotation: float = 0.1745
     touch_min: float = 0.5
     max_speed: float = 50.0
 

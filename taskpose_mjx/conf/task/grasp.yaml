@@ -13,5 +13,5 @@ lifted_min: 0.05         # lifted: the object's centre of mass rose at least thi
 table_clearance: 0.002   # ... its lowest point ends at least this far above the table (m) ...
 touch_min: 0.5           # ... and both pads touch it: their touch sensors read above this (N)
 slip_translation: 0.01   # unstable beyond this slide of the grasp point in the hand (m) ...
-slip_rotation: 0.2618    # ... or this turn in the hand (rad, 15 deg), from closed to the end of the hold
+slip_rotation: 0.1745    # ... or this turn in the hand (rad, 10 deg), from closed to the end of the hold
 max_speed: 50.0          # any joint faster than this (m/s, rad/s) at any step: diverged
