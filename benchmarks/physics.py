@@ -94,15 +94,11 @@ def measure_all(
     return list(itertools.chain(*pool.map(_measure_cells, [cfg] * len(chunks), chunks)))
 
 
-def _init():
-    os.nice(10)
-
-
 def make_pool(workers: int):
     if workers <= 1:
         return None
     ctx = multiprocessing.get_context("spawn")
-    return concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init)
+    return concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx)
 
 
 def near_cells(n: int, seed: int, wide: bool = False) -> np.ndarray:
