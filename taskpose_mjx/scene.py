@@ -128,20 +128,21 @@ class SimConfig:
         workers: native process pool size; 0 means one per CPU core.
         timestep: physics step (s).
         iterations: constraint solver iterations.
-        ls_iterations: line-search iterations.
+        ls_iterations: line-search iterations; with elliptic cones, 8 let native Newton steps
+            diverge where the arm pushes on an object, 20 do not.
         solver: `newton` or `cg`.
         cone: friction cone, `pyramidal` or `elliptic`.
         integrator: `implicitfast` or `euler`.
-        table_friction: sliding friction of the table (the object's own friction wins on its
-            contacts, through geom priority).
+        table_friction: sliding friction of the table; it governs the table's contacts with the
+            object (geom priority), as the pads' rubber governs theirs.
         contact_timeconst: solref time constant of the object's contacts (s), the contact softness.
         contact_dmin: solimp impedance of the object's contacts at zero penetration ...
         contact_dmax: ... and at 1 mm; closer to 1, stiffer and less creep under a steady load.
-        impratio: ratio of frictional to normal contact impedance (MuJoCo `opt.impratio`). Above 1
-            the soft friction creeps less under a steady load, so a held object does not slide
-            out of the pads at the friction it has: at 1 the real bleach bottle (1.1 kg) slid
-            13 mm in 0.45 s of lift and hold, at 3 it slides 6 mm. With pyramidal cones, 5 and
-            more made some grasps of the mug and bowl fail, so the default stays at 3.
+        impratio: ratio of frictional to normal contact impedance (MuJoCo `opt.impratio`). Higher,
+            the soft friction creeps less under a steady load: with elliptic cones at 10 a held
+            object creeps 0.2-0.7 mm over the 1 s hold (the real bowl and mug 1.3 and 1.7 mm).
+            Pyramidal cones at 50 creep less natively but MJX jax (float32) then loses the grip
+            (docs/physics.md, the creep study).
         naconmax: contacts per environment allocated for impl=warp.
         njmax: constraint rows per environment allocated for impl=warp.
     """

@@ -33,12 +33,8 @@ def test_render_rollout_writes_frames_of_the_scene(tmp_path):
     )
     assert out.returncode == 0, out.stderr[-2000:]
     frames = sorted(tmp_path.glob("frame_*.png"))
-    assert [f.name for f in frames] == [
-        "frame_0000.png",
-        "frame_0100.png",
-        "frame_0200.png",
-        "frame_0249.png",
-    ]
+    # 738 steps (docs/physics.md): every 100th and the last.
+    assert [f.name for f in frames] == [f"frame_{k:04d}.png" for k in (*range(0, 738, 100), 737)]
     assert "outcome 2 (success)" in (tmp_path / "outcome.txt").read_text()
     first, last = (matplotlib.image.imread(f)[..., :3] for f in (frames[0], frames[-1]))
     assert first.shape == (120, 160, 3)
