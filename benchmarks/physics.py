@@ -109,7 +109,7 @@ def near_cells(n: int, seed: int, wide: bool = False) -> np.ndarray:
 
 def write(out: Path, name: str, payload: dict, table: str) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    (out / f"{name}.json").write_text(json.dumps(payload, indent=1))
+    (out / f"{name}.json").write_text(json.dumps(payload))
     (out / f"{name}.md").write_text(table + "\n")
     print(table)
 
