@@ -25,9 +25,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from taskpose_mjx import objects, scene
-from taskpose_mjx.grid import ErrorGrid
-from taskpose_mjx.tasks import grasp, grasp_native
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.sim import objects
+from taskpose_mjx.sim.scenes import grasp as scene
+from taskpose_mjx.sim.tasks import grasp, grasp_native
 
 ROOT = Path(__file__).resolve().parents[1]
 CODES = {1: "failure", 2: "success", 3: "unstable", 4: "invalid"}
@@ -68,11 +69,11 @@ def _measure_cells(cfg: grasp.GraspConfig, errors: np.ndarray) -> list[dict]:
     if key not in _WORKER:
         obj = objects.load_object(cfg.object)
         m = scene.build_model(obj, cfg.gripper, cfg.sim)
-        params = grasp.rollout_params(cfg, m, obj.T_og, "jax")
+        params = grasp_native.native_params(cfg, m, obj.T_og)
         _WORKER.clear()
-        _WORKER[key] = (m, mujoco.MjData(m), params, grasp_native.numpy_params(params))
-    m, d, params, p = _WORKER[key]
-    poses = grasp_native.tool_poses(errors, params)
+        _WORKER[key] = (m, mujoco.MjData(m), params)
+    m, d, p = _WORKER[key]
+    poses = grasp_native.tool_poses(errors, p)
     out = []
     for i in range(len(errors)):
         ms = grasp_native.measure(m, d, *(a[i] for a in poses), p)

@@ -7,11 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from taskpose_mjx import acceptance_map
 from taskpose_mjx.cli import ConfigError, grid_from_dict, sweep_job
-from taskpose_mjx.tasks import grasp
+from taskpose_mjx.core import acceptance_map, store_config
+from taskpose_mjx.sim.tasks import grasp
 
-CONF = Path(grasp.__file__).parents[1] / "conf"
 GRID = {
     "t_limits": [0.02, 0.02, 0.0],
     "t_step": 0.01,
@@ -63,7 +62,7 @@ def test_sweep_job_converts_to_frozen_config_and_refuses_typos():
         sweep_job({**sweep_dict(), "stroe": "x"}, "grasp")
     with pytest.raises(ConfigError, match="lift_hieght"):
         sweep_job(sweep_dict(task={"lift_hieght": 0.2}), "grasp")
-    with pytest.raises(ConfigError, match="no module"):
+    with pytest.raises(ConfigError, match="unknown task 'juggle'; known tasks: grasp, ik"):
         sweep_job(sweep_dict(), "juggle")
 
 
@@ -108,9 +107,12 @@ def test_score_errors_are_one_line(tmp_path):
 
 
 def test_bundled_example_regenerates_from_its_seed():
+    import importlib.resources
     import importlib.util
 
-    path = Path(grasp.__file__).parents[1] / "assets" / "examples" / "make_examples.py"
+    path = Path(
+        str(importlib.resources.files("taskpose_mjx.assets") / "examples" / "make_examples.py")
+    )
     spec = importlib.util.spec_from_file_location("make_examples", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -122,10 +124,11 @@ def test_bundled_example_regenerates_from_its_seed():
     assert fresh["samples"].shape == (1000, 4, 4) and np.isclose(fresh["weights"].sum(), 1.0)
 
 
-@pytest.mark.slow  # one to two minutes on 2 cores: three process-pool start-ups
+# Three process-pool start-ups: 54 s on the 2-core machine at load 12 (the default suite's budget
+# allows it).
 def test_native_sweep_from_the_command_line_resumes_and_matches_simulate(tmp_path):
-    from taskpose_mjx import simulate
-    from taskpose_mjx.sweep import outcome_config
+    from taskpose_mjx.sim import tasks
+    from taskpose_mjx.sim.sweep import outcome_config
 
     tiny = ["grid.t_limits=[0,0,0]", f"grid.r_limits=[0,0,{np.pi}]", f"grid.r_step={np.pi / 6}"]
     command = [*SWEEP, "sim=native", "progress=false", *tiny]
@@ -145,9 +148,9 @@ def test_native_sweep_from_the_command_line_resumes_and_matches_simulate(tmp_pat
         {k: attrs["config"]["task"][k] | ({"batch_size": 8} if k == "sim" else {}) for k in
          ("task", "object", "gripper", "sim")}
     )  # fmt: skip
-    assert attrs["config_hash"] == acceptance_map.config_hash(outcome_config(amap.grid, cfg))
+    assert attrs["config_hash"] == store_config.config_hash(outcome_config(amap.grid, cfg))
     # The same cells through simulate() (no store, no runner) give the same codes.
-    np.testing.assert_array_equal(simulate.simulate(cfg, amap.grid.errors(np.arange(12))), codes)
+    np.testing.assert_array_equal(tasks.simulate(cfg, amap.grid.errors(np.arange(12))), codes)
     again = run([*command, "sim.batch_size=5"], tmp_path)  # another batch size resumes
     assert again.returncode == 0 and "complete, nothing to simulate" in again.stdout
     # Determinism: a second store of the same config (another batch size) has the same bytes.
@@ -160,7 +163,7 @@ def test_native_sweep_from_the_command_line_resumes_and_matches_simulate(tmp_pat
             ).read_bytes() == path.read_bytes()
 
 
-@pytest.mark.slow  # builds the scene and renders a rollout: about a minute on a loaded 2-core box
+# Builds the scene and renders a rollout: 15 s at load 12.
 def test_render_writes_png_frames(tmp_path):
     render = [sys.executable, "-c", "from taskpose_mjx.cli import render_main; render_main()"]
     proc = run(
@@ -176,7 +179,7 @@ def test_render_writes_png_frames(tmp_path):
 EVALUATE = [sys.executable, "-c", "from taskpose_mjx.cli import evaluate_main; evaluate_main()"]
 
 
-@pytest.mark.slow  # sweeps a 3-cell map and simulates the executed grasps: about 20 s
+# Sweeps a 3-cell map and simulates the executed grasps: 72 s at load 12.
 def test_evaluate_writes_the_table_and_refuses_a_bad_task(tmp_path):
     tiny = [
         "objects=[cracker_box]",

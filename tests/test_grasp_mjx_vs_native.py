@@ -13,12 +13,17 @@ import shutil
 from pathlib import Path
 
 import jax
+import jax.numpy as jp
 import mujoco
 import numpy as np
 import pytest
+from mujoco import mjx
 
-from taskpose_mjx import objects, scene, simulate
-from taskpose_mjx.tasks import grasp, grasp_native
+from taskpose_mjx.outcomes import Outcome
+from taskpose_mjx.sim import objects, tasks
+from taskpose_mjx.sim.agreement import agreement
+from taskpose_mjx.sim.scenes import grasp as scene
+from taskpose_mjx.sim.tasks import grasp, grasp_mjx, grasp_native
 
 AGREEMENT = Path(__file__).resolve().parent / "data" / "agreement"
 YCB = Path(__file__).resolve().parents[2] / "shared" / "ycb"
@@ -28,7 +33,7 @@ COACD_CACHE = Path(__file__).resolve().parent / "data" / "coacd"
 # runs all five real meshes with warp.
 JAX_OBJECTS = ("cracker_box", "mustard_bottle")
 MIN_PER_CLASS = 20
-CLASSES = (grasp.FAILURE, grasp.SUCCESS, grasp.UNSTABLE)
+CLASSES = (Outcome.FAILURE, Outcome.SUCCESS, Outcome.UNSTABLE)
 
 
 def _cfg(name: str, real: bool = False, **sim) -> grasp.GraspConfig:
@@ -47,26 +52,32 @@ def _cells(name: str, real: bool = False) -> np.ndarray:
 
 
 def _native(cfg: grasp.GraspConfig, errors: np.ndarray) -> np.ndarray:
+    return _native_measures(cfg, errors)[0]
+
+
+def _native_measures(cfg: grasp.GraspConfig, errors: np.ndarray):
     obj = objects.load_object(cfg.object)
     m = scene.build_model(obj, cfg.gripper, cfg.sim)
-    params = grasp.rollout_params(cfg, m, obj.T_og, "jax")
-    poses = grasp_native.tool_poses(errors, params)
-    return grasp_native.run_cells(m, mujoco.MjData(m), poses, grasp_native.numpy_params(params))
+    p = grasp_native.native_params(cfg, m, obj.T_og)
+    poses = grasp_native.tool_poses(errors, p)
+    d = mujoco.MjData(m)
+    ms = [grasp_native.measure(m, d, *(a[i] for a in poses), p) for i in range(len(errors))]
+    return np.array([grasp.classify(x, cfg.task, np) for x in ms], np.uint8), ms
 
 
 def test_agreement_statistics_against_hand_counts():
     native = np.array([1] * 10 + [2] * 10 + [3] * 10)
     other = native.copy()
     other[0], other[10:12] = 2, 3  # one failure read as success, two successes as unstable
-    a = simulate.agreement(native, other)
+    a = agreement(native, other)
     assert a["recall"] == {1: 0.9, 2: 0.8, 3: 1.0}
     # observed 27/30; chance (9*10 + 9*10 + 12*10) / 900 = 1/3 -> kappa = (0.9 - 1/3) / (2/3)
     assert a["kappa"] == pytest.approx(0.85)
-    assert simulate.agreement(native, np.ones(30, int))["kappa"] == pytest.approx(0.0)
+    assert agreement(native, np.ones(30, int))["kappa"] == pytest.approx(0.0)
 
 
 def _check(native: np.ndarray, got: np.ndarray, label: str) -> None:
-    a = simulate.agreement(native, got)
+    a = agreement(native, got)
     print(f"\n{label}: recall {a['recall']}, kappa {a['kappa']:.3f}")
     print("rows native 1..4, columns MJX 1..4\n", a["confusion"])
     counts = np.bincount(native, minlength=5)
@@ -88,13 +99,26 @@ CLEAR_CELLS = np.array(
 )
 
 
-def test_jax_matches_native_on_clear_cells():
-    """A quick check in the default suite (the stratified comparison below takes about nine
-    minutes per object on two cores)."""
-    native = _native(_cfg("cracker_box"), CLEAR_CELLS)
-    np.testing.assert_array_equal(native, [grasp.SUCCESS, grasp.FAILURE, grasp.INVALID])
-    got = simulate.simulate(_cfg("cracker_box", impl="jax", batch_size=3), CLEAR_CELLS)
-    np.testing.assert_array_equal(got, native)
+def test_jax_matches_native_codes_and_measures_on_clear_cells():
+    """A quick check of the rollout itself: codes, the object's rise and the pad forces."""
+    cfg = _cfg("cracker_box", impl="jax")
+    want, ms = _native_measures(cfg, CLEAR_CELLS)
+    np.testing.assert_array_equal(want, [Outcome.SUCCESS, Outcome.FAILURE, Outcome.INVALID])
+    obj = objects.load_object(cfg.object)
+    m = scene.build_model(obj, cfg.gripper, cfg.sim)
+    n = len(CLEAR_CELLS)
+    params = grasp_mjx.device_params(grasp.rollout_params(cfg, m, obj.T_og, "jax", n))
+    got = jax.jit(jax.vmap(grasp_mjx.measure, in_axes=(None, 0, None)))(
+        mjx.put_model(m, impl="jax"), jp.asarray(CLEAR_CELLS, jp.float32), params
+    )
+    codes = np.asarray(jax.vmap(lambda x: grasp.classify(x, cfg.task, jp))(got))
+    np.testing.assert_array_equal(codes, want)
+    lifted = want == Outcome.SUCCESS
+    rise = np.array([x.rise for x in ms])
+    np.testing.assert_allclose(np.asarray(got.rise)[lifted], rise[lifted], atol=3e-3)
+    touch = np.array([x.touch for x in ms])
+    np.testing.assert_allclose(np.asarray(got.touch)[lifted], touch[lifted], rtol=0.05)
+    assert bool(np.asarray(got.stopped)[1]) and ms[1].stopped  # the pad on the top: a stop
 
 
 @pytest.mark.slow
@@ -102,15 +126,15 @@ def test_jax_matches_native_on_clear_cells():
 def test_jax_agrees_with_native_on_stratified_cells(name):
     errors = _cells(name)
     native = _native(_cfg(name), errors)
-    got = simulate.simulate(_cfg(name, impl="jax", batch_size=len(errors)), errors)
+    got = tasks.simulate(_cfg(name, impl="jax", batch_size=len(errors)), errors)
     _check(native, got, f"{name} jax")
 
 
 @pytest.mark.slow
 def test_simulate_mjx_pads_and_batches_without_changing_outcomes():
     errors = _cells("cracker_box")[::8]
-    one = simulate.simulate(_cfg("cracker_box", impl="jax", batch_size=len(errors)), errors)
-    padded = simulate.simulate(_cfg("cracker_box", impl="jax", batch_size=4), errors)
+    one = tasks.simulate(_cfg("cracker_box", impl="jax", batch_size=len(errors)), errors)
+    padded = tasks.simulate(_cfg("cracker_box", impl="jax", batch_size=4), errors)
     assert padded.dtype == np.uint8
     np.testing.assert_array_equal(padded, one)
 
@@ -119,7 +143,7 @@ def test_simulate_mjx_pads_and_batches_without_changing_outcomes():
 def test_warp_on_cpu_matches_native_on_a_few_cells():
     pytest.importorskip("mujoco_warp")
     cells = _cells("cracker_box")[::16]
-    got = simulate.simulate(_cfg("cracker_box", impl="warp", batch_size=len(cells)), cells)
+    got = tasks.simulate(_cfg("cracker_box", impl="warp", batch_size=len(cells)), cells)
     np.testing.assert_array_equal(got, _native(_cfg("cracker_box"), cells))
 
 
@@ -133,5 +157,5 @@ def test_warp_agrees_with_native_on_real_meshes(name, tmp_path, monkeypatch):
     monkeypatch.setenv("TASKPOSE_CACHE", str(tmp_path / "coacd"))
     errors = _cells(name, real=True)
     native = _native(_cfg(name, real=True), errors)
-    got = simulate.simulate(_cfg(name, real=True, impl="warp", batch_size=len(errors)), errors)
+    got = tasks.simulate(_cfg(name, real=True, impl="warp", batch_size=len(errors)), errors)
     _check(native, got, f"{name} (real) warp")

@@ -1,6 +1,7 @@
 """Tests of the IK task: FK against native MuJoCo, DLS against the closed-form UR5e IK, outcomes."""
 
 import dataclasses
+import importlib.resources
 import subprocess
 import sys
 
@@ -9,15 +10,20 @@ import jax.numpy as jp
 import mujoco
 import numpy as np
 import pytest
+import yaml
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx import kinematics, open_acceptance
-from taskpose_mjx.tasks import ik
+from taskpose_mjx import open_acceptance
+from taskpose_mjx.outcomes import Outcome
+from taskpose_mjx.sim import tasks
+from taskpose_mjx.sim.scenes import ik as robot
+from taskpose_mjx.sim.tasks import ik
+from taskpose_mjx.sim.tasks.ik import closed_form, collision, kinematics, solver
 
 
 @pytest.fixture(scope="module")
 def model():
-    return ik.build_model()
+    return robot.build_model()
 
 
 @pytest.fixture(scope="module")
@@ -38,8 +44,8 @@ def test_closed_form_matches_mujoco_and_finds_the_configuration(model, params):
         T_wm[:3, :3], T_wm[:3, 3] = d.site_xmat[mount].reshape(3, 3), d.site_xpos[mount]
         T_wf[:3, :3], T_wf[:3, 3] = d.site_xmat[flange].reshape(3, 3), d.site_xpos[flange]
         T06 = np.linalg.inv(T_wm) @ T_wf
-        np.testing.assert_allclose(kinematics.forward(q), T06, atol=1e-9)
-        sols = kinematics.inverse(T06)
+        np.testing.assert_allclose(closed_form.forward(q), T06, atol=1e-9)
+        sols = closed_form.inverse(T06)
         assert 1 <= len(sols) <= 8
         assert min(np.abs(np.angle(np.exp(1j * (s - q)))).max() for s in sols) < 1e-6
 
@@ -47,7 +53,7 @@ def test_closed_form_matches_mujoco_and_finds_the_configuration(model, params):
 def test_forward_matches_native_mujoco(model, params):
     d = mujoco.MjData(model)
     rng = np.random.default_rng(1)
-    fk = jax.jit(ik.forward)
+    fk = jax.jit(kinematics.forward)
     for _ in range(20):
         base, q = rng.uniform(-1, 1, 3), rng.uniform(-np.pi, np.pi, 6)
         d.qpos[:3], d.qpos[3:] = base, q
@@ -66,21 +72,21 @@ def test_dls_agrees_with_closed_form_on_random_targets(model, params):
     flanges = []
     for i in range(300):
         if i % 2 == 0:
-            flanges.append(kinematics.forward(rng.uniform(-np.pi, np.pi, 6)))
+            flanges.append(closed_form.forward(rng.uniform(-np.pi, np.pi, 6)))
         else:
             T = np.eye(4)
             T[:3, :3] = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
             T[:3, 3] = rng.uniform([-1.0, -1.0, -0.6], [1.0, 1.0, 1.1])
             flanges.append(T)
     lower, upper = model.jnt_range[list(params.index.arm_joints)].T
-    expected = np.array([kinematics.reachable(T, lower, upper) for T in flanges])
+    expected = np.array([closed_form.reachable(T, lower, upper) for T in flanges])
     # The target is the TCP: the flange pose in the world (base at the origin), then the tool.
-    T_6t = np.linalg.inv(ik.site_pose(model, "flange")) @ ik.site_pose(model, "tcp")
+    T_6t = np.linalg.inv(robot.site_pose(model, "flange")) @ robot.site_pose(model, "tcp")
     targets = np.asarray(params.offsets[0], float) @ np.array(flanges) @ T_6t
     task = params.task
 
     def reaches(pos, rot):
-        q, pos_err, rot_err, _ = ik.solve(jp.zeros(3), pos, rot, params)
+        q, pos_err, rot_err, _ = solver.solve(jp.zeros(3), pos, rot, params)
         inside = jp.all((q >= params.lower) & (q <= params.upper), axis=-1)
         return jp.any((pos_err <= task.pos_tol) & (rot_err <= task.rot_tol) & inside)
 
@@ -101,23 +107,23 @@ def codes():
     errors[2, 0] = -0.4  # the base ends 0.4 m closer: its front inside the table
     errors[3, 1] = 1.5  # 1.5 m sideways, beside the table: out of reach
     errors[4, 5] = np.pi / 8  # turned about the object: still facing it, 0.65 m away
-    return ik.simulate(ik.default_config("mug"), errors)
+    return tasks.simulate(ik.default_config("mug"), errors)
 
 
 def test_zero_error_is_acceptable(codes):
-    assert codes[0] == ik.SUCCESS
+    assert codes[0] == Outcome.SUCCESS
 
 
 def test_large_translation_error_is_not(codes):
-    assert codes[1] == ik.FAILURE and codes[3] == ik.FAILURE
+    assert codes[1] == Outcome.FAILURE and codes[3] == Outcome.FAILURE
 
 
 def test_base_inside_the_table_is_invalid(codes):
-    assert codes[2] == ik.INVALID
+    assert codes[2] == Outcome.INVALID
 
 
 def test_small_rotation_about_the_object_stays_acceptable(codes):
-    assert codes[4] == ik.SUCCESS
+    assert codes[4] == Outcome.SUCCESS
 
 
 def test_base_pose_is_the_floor_projection(params):
@@ -141,7 +147,7 @@ def test_footprint_collision_against_a_dense_point_check(params):
     tc = np.asarray(params.table_pos[:2])
     u, v = np.meshgrid(np.linspace(-1, 1, 60), np.linspace(-1, 1, 60))
     local = np.stack([u.ravel() * hb[0], v.ravel() * hb[1]], 1)
-    collides = jax.jit(ik.footprint_collides)
+    collides = jax.jit(collision.footprint_collides)
     for _ in range(200):
         base = rng.uniform([-1.2, -1.2, -np.pi], [0.2, 1.2, np.pi])
         c, s = np.cos(base[2]), np.sin(base[2])
@@ -158,30 +164,34 @@ def test_footprint_collision_against_a_dense_point_check(params):
 def test_links_collide_with_the_table_and_the_base(params):
     base = jp.asarray([-0.65, 0.0, 0.0])  # the selected base pose of the mug
     cases = [
-        (ik.HOME, False),
+        (solver.HOME, False),
         ((0.0, -np.pi / 2, 0.0, 0.0, 0.0, 0.0), False),  # the arm straight up
         ((np.pi, 0.0, 0.0, 0.0, 0.0, 0.0), True),  # stretched forward below the table top
         ((0.0, np.pi / 2, 0.0, 0.0, 0.0, 0.0), True),  # the upper arm down through the base
     ]
     for q, expected in cases:
-        frames, _ = ik.forward(base, jp.asarray(q, jp.float32), params)
-        assert bool(ik.links_collide(base, frames, params)) == expected, q
+        frames, _ = kinematics.forward(base, jp.asarray(q, jp.float32), params)
+        assert bool(collision.links_collide(base, frames, params)) == expected, q
 
 
-def test_config_from_dict_accepts_the_grasp_sim_node_and_refuses_typos():
+def test_config_from_dict_takes_the_ik_sim_node_and_refuses_others():
     obj = dataclasses.asdict(ik.default_config("mug").object)
-    grasp_sim = {"backend": "mjx", "impl": "auto", "batch_size": 64, "timestep": 0.004}
-    cfg = ik.config_from_dict({"task": {}, "object": obj, "gripper": {}, "sim": grasp_sim})
-    assert cfg.sim == ik.SimConfig(batch_size=64)
+    ik_sim = yaml.safe_load(
+        (importlib.resources.files("taskpose_mjx.conf") / "sim" / "ik.yaml").read_text()
+    )
+    cfg = ik.config_from_dict({"task": {}, "object": obj, "gripper": {}, "sim": ik_sim})
+    assert cfg == ik.default_config("mug") and cfg.sim.backend == "jax"
+    assert ik.config_from_dict({"object": obj, "sim": {"batch_size": 64}}).sim.batch_size == 64
     with pytest.raises(ValueError, match="restrats"):
         ik.config_from_dict({"task": {"restrats": 4}, "object": obj})
-    with pytest.raises(ValueError, match="timestpe"):
-        ik.config_from_dict({"object": obj, "sim": {"timestpe": 0.1}})
-    with pytest.raises(ValueError, match="mjx"):
+    grasp_sim = {"backend": "mjx", "impl": "auto", "batch_size": 64, "timestep": 0.004}
+    with pytest.raises(ValueError, match=r"unknown sim config keys: \['impl', 'timestep'\]"):
+        ik.config_from_dict({"object": obj, "sim": grasp_sim})
+    with pytest.raises(ValueError, match="kinematics in JAX: sim.backend must be 'jax'"):
         ik.config_from_dict({"object": obj, "sim": {"backend": "native"}})
 
 
-@pytest.mark.slow  # two compilations, about 40 s on two busy cores
+# Two compilations: 58 s at load 12.
 def test_taskpose_sweep_task_ik_end_to_end(tmp_path):
     """`taskpose-sweep task=ik object=mug` on a small grid: tx, ty +-10 cm, rz periodic at pi/8."""
     command = [
@@ -201,23 +211,23 @@ def test_taskpose_sweep_task_ik_end_to_end(tmp_path):
     amap = open_acceptance(tmp_path / "ik.zarr")
     assert amap.grid.shape == (3, 3, 1, 1, 1, 16) and amap.complete == 1.0
     outcome = np.asarray(amap.outcome[...])
-    assert set(np.unique(outcome)) <= {ik.FAILURE, ik.SUCCESS, ik.INVALID}
+    assert set(np.unique(outcome)) <= {Outcome.FAILURE, Outcome.SUCCESS, Outcome.INVALID}
     zero = amap.grid.nearest(np.zeros(6))[0]
-    assert outcome.reshape(-1)[int(zero)] == ik.SUCCESS
+    assert outcome.reshape(-1)[int(zero)] == Outcome.SUCCESS
     # The same cells through the simulator in-process give the same codes.
     errors = amap.grid.errors(np.arange(amap.grid.size))
-    np.testing.assert_array_equal(ik.simulate(ik.default_config("mug"), errors), outcome.ravel())
+    np.testing.assert_array_equal(tasks.simulate(ik.default_config("mug"), errors), outcome.ravel())
     assert (
         amap.attrs["T_ob"]
         == np.asarray(
-            ik.rollout_params(ik.default_config("mug"), ik.build_model()).T_ob, float
+            ik.rollout_params(ik.default_config("mug"), robot.build_model()).T_ob, float
         ).tolist()
     )
 
 
 def test_approach_trials_shrink_with_distance_and_keep_the_symmetry():
-    from taskpose_mjx import experiment_ik
-    from taskpose_mjx.error_space import sample_errors
+    from taskpose_mjx.core.error_space import sample_errors
+    from taskpose_mjx.evaluation.experiments import ik as experiment_ik
 
     cfg = experiment_ik.ApproachConfig(resolve_rate=0.0)  # never resolved: modes stay
     trial = experiment_ik.make_approach("cracker_box", (0, 0, 0), cfg)

@@ -6,10 +6,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from taskpose_mjx import objects, scene
-from taskpose_mjx.scene import GripperConfig, SimConfig
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.sim import grippers, objects
+from taskpose_mjx.sim.scenes import grasp as scene
+from taskpose_mjx.sim.scenes.grasp import GripperConfig, SimConfig
 
 OBJECTS = ("cracker_box", "mustard_bottle", "bleach_cleanser", "bowl", "mug")
+GRIPPER = grippers.gripper("2f85")
 
 
 @pytest.fixture(scope="module")
@@ -30,19 +33,19 @@ def test_gripper_geometry_is_2f85_class(box_model):
     (gl, size_l), (gr, _) = _geom_box(m, "left_pad"), _geom_box(m, "right_pad")
     # Open: 85 mm between the pads' inner faces, pads 22 mm wide, the tool origin midway.
     inner = d.geom_xpos[gl][1] - size_l[1] - (d.geom_xpos[gr][1] + size_l[1])
-    assert inner == pytest.approx(scene.STROKE, abs=1e-9)
-    assert 2 * size_l[0] == pytest.approx(0.022)
-    tcp = d.site_xpos[scene.scene_index(m).tcp_site]
+    assert inner == pytest.approx(GRIPPER.stroke, abs=1e-9)
+    assert 2 * size_l[0] == pytest.approx(GRIPPER.pad_width) == pytest.approx(0.022)
+    tcp = d.site_xpos[scene.scene_index(m, GRIPPER).tcp_site]
     np.testing.assert_allclose((d.geom_xpos[gl] + d.geom_xpos[gr]) / 2, tcp, atol=1e-12)
     # Closing the joints fully brings the inner faces together; one servo drives both through the
     # grip tendon (the sum of the travels), and an equality couples them.
-    idx = scene.scene_index(m)
+    idx = scene.scene_index(m, GRIPPER)
     assert m.actuator_trntype[idx.grip_actuator] == mujoco.mjtTrn.mjTRN_TENDON
     tendon = m.actuator_trnid[idx.grip_actuator, 0]
     joints = m.wrap_objid[m.tendon_adr[tendon] : m.tendon_adr[tendon] + m.tendon_num[tendon]]
     assert len(joints) == 2
     for jnt in joints:
-        assert m.jnt_range[jnt, 1] == pytest.approx(scene.STROKE / 2)
+        assert m.jnt_range[jnt, 1] == pytest.approx(GRIPPER.stroke / 2)
     assert m.eq_type.tolist() == [mujoco.mjtEq.mjEQ_JOINT]
     assert sorted([m.eq_obj1id[0], m.eq_obj2id[0]]) == sorted(joints.tolist())
     # The bumps (the pads' contact surface) lie in the pads' inner faces.
@@ -58,14 +61,14 @@ def test_only_table_object_gripper_pairs_collide(box_model):
     through explicit pairs (never both, which would double the contact) with the rubber's
     friction."""
     obj_model, m = box_model
-    hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, scene.HAND_BODY)
+    hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, GRIPPER.hand_body)
     obj = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, scene.OBJECT_BODY)
 
     def part(g):
         root = m.body_rootid[m.geom_bodyid[g]]
         return {0: "table", hand: "gripper", obj: "object"}[root]
 
-    bumps = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in scene.PAD_GEOMS}
+    bumps = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in GRIPPER.pad_geoms}
     pairs = set()
     for a, b in itertools.combinations(range(m.ngeom), 2):
         if (m.geom_contype[a] & m.geom_conaffinity[b]) or (
@@ -79,7 +82,7 @@ def test_only_table_object_gripper_pairs_collide(box_model):
         frozenset(("table", "gripper")),
         frozenset(("object", "gripper")),
     }
-    assert m.npair == len(scene.PAD_GEOMS) * len(obj_model.hulls)
+    assert m.npair == len(GRIPPER.pad_geoms) * len(obj_model.hulls)
     assert set(m.pair_geom1) == bumps
     np.testing.assert_allclose(m.pair_friction[:, 0], GripperConfig().pad_friction)
     table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table")
@@ -95,7 +98,7 @@ def test_object_mass_and_rest(name):
     assert m.body_subtreemass[body] == pytest.approx(cfg.mass)
     assert m.ngeom - 15 == len(obj.hulls)  # table, 14 gripper geoms, one geom per hull
     # Left alone, the object stays where the rollout places it (settles by far less than a mm).
-    assert scene.settle_drift(m) < 2e-4
+    assert scene.settle_drift(m, scene.scene_index(m, GRIPPER)) < 2e-4
 
 
 def test_physics_options_come_from_the_sim_config(box_model):
@@ -118,13 +121,13 @@ def test_physics_options_come_from_the_sim_config(box_model):
 def test_gripper_corners_match_mujoco_penetration(box_model):
     """The analytic table check agrees with MuJoCo's own collision detection at random poses."""
     _, m = box_model
-    idx = scene.scene_index(m)
-    corners, radii = scene.gripper_corners(m)
+    idx = scene.scene_index(m, GRIPPER)
+    corners, radii = scene.gripper_corners(m, scene.scene_index(m, GRIPPER))
     assert corners.shape == (16, 3) and radii.shape == (16,)  # palm corners and eight bumps
     rng = np.random.default_rng(0)
     d = mujoco.MjData(m)
     table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table")
-    hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, scene.HAND_BODY)
+    hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, GRIPPER.hand_body)
     seen = set()
     for _ in range(200):
         quat = rng.normal(size=4)
@@ -176,7 +179,7 @@ def test_bad_gripper_values_raise(kw, match):
 def _free_hand(m, pos, quat):
     """Data with the hand and the wrist target at (pos, quat), the object far away."""
     d = mujoco.MjData(m)
-    idx = scene.scene_index(m)
+    idx = scene.scene_index(m, GRIPPER)
     d.qpos[idx.hand_qpos : idx.hand_qpos + 7] = [*pos, *quat]
     d.mocap_pos[idx.wrist_mocap], d.mocap_quat[idx.wrist_mocap] = pos, quat
     d.qpos[idx.object_qpos : idx.object_qpos + 3] = [1.0, 1.0, 0.0]
@@ -193,7 +196,7 @@ def test_wrist_is_stiff_in_six_directions_up_to_the_arm_limits(box_model, axis):
     rot = np.zeros(9)
     mujoco.mju_quat2Mat(rot, quat)
     rot = rot.reshape(3, 3)
-    hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, scene.HAND_BODY)
+    hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, GRIPPER.hand_body)
     stiffness, limit = (g.arm_kp, g.arm_force) if axis < 3 else (g.arm_kp_rot, g.arm_torque)
     moved, speed = [], []
     for load in (0.5 * limit, 1.5 * limit):
@@ -227,7 +230,7 @@ def test_pads_close_at_the_2f85_speed_and_stay_coupled(box_model):
     _, m = box_model
     g = GripperConfig()
     d, idx = _free_hand(m, np.array([0.2, 0.2, 0.4]), np.array([0.0, 1.0, 0.0, 0.0]))
-    from taskpose_mjx.tasks import grasp
+    from taskpose_mjx.sim.tasks import grasp
 
     sched = grasp.schedule(grasp.TaskConfig(), g, m.opt.timestep)
     tendon = m.actuator_trnid[idx.grip_actuator, 0]
@@ -241,11 +244,41 @@ def test_pads_close_at_the_2f85_speed_and_stay_coupled(box_model):
     assert max(gaps) < 2e-4
 
 
-def test_auto_impl_is_resolved_in_the_config():
-    """The store's hash and attributes must name the MJX implementation that ran, not `auto`."""
+def test_auto_impl_is_resolved_where_the_simulator_is_made(tmp_path, monkeypatch):
+    """The config keeps `auto`; the simulator, its metadata and the store's hash name the MJX
+    implementation that runs, so that jax and warp never resume each other's maps."""
+    import dataclasses
+
     import jax
 
-    sim = scene.SimConfig(backend="mjx", impl="auto")
-    want = "jax" if jax.default_backend() != "gpu" else sim.impl
-    assert sim.impl == want and sim.impl in ("jax", "warp")
-    assert scene.SimConfig(backend="native", impl="auto").impl == "auto"
+    from taskpose_mjx.core import acceptance_map
+    from taskpose_mjx.sim.sweep import outcome_config
+    from taskpose_mjx.sim.tasks import grasp, grasp_mjx
+
+    assert SimConfig(impl="auto").impl == "auto"
+    auto = grasp.default_config("cracker_box")
+    assert auto.sim.backend == "mjx" and auto.sim.impl == "auto"
+
+    def with_impl(impl):
+        return dataclasses.replace(auto, sim=dataclasses.replace(auto.sim, impl=impl))
+
+    here = "jax" if jax.default_backend() != "gpu" else grasp_mjx.resolve_impl("auto")
+    assert grasp.resolve_config(auto) == with_impl(here)
+    sim = grasp.make_simulator(
+        dataclasses.replace(auto, sim=dataclasses.replace(auto.sim, batch_size=2))
+    )
+    assert sim.config.sim.impl == here and sim.metadata()["sim"]["impl"] == here
+    native = dataclasses.replace(auto, sim=dataclasses.replace(auto.sim, backend="native"))
+    assert grasp.resolve_config(native) is native  # impl means nothing natively
+
+    grid = ErrorGrid((0.0, 0.0, 0.0), 0.01, (0.0, 0.0, 0.0), 0.1)
+    store = tmp_path / "m.zarr"
+    jax_config = outcome_config(grid, grasp.resolve_config(with_impl("jax")))
+    acceptance_map.create_or_resume(store, grid, jax_config, {})
+    assert acceptance_map.check_resumable(store, outcome_config(grid, grasp.resolve_config(auto)))
+    # On a machine where auto picks warp, the same config is refused by the jax store.
+    monkeypatch.setattr(grasp_mjx, "resolve_impl", lambda impl: "warp")
+    warp_config = outcome_config(grid, grasp.resolve_config(auto))
+    assert warp_config["task"]["sim"]["impl"] == "warp"
+    with pytest.raises(acceptance_map.AcceptanceMapError, match=r"sim\.impl: \"jax\" -> \"warp\""):
+        acceptance_map.check_resumable(store, warp_config)

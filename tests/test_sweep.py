@@ -12,9 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from taskpose_mjx import acceptance_map
-from taskpose_mjx.grid import ErrorGrid
-from taskpose_mjx.sweep import (
+from taskpose_mjx.core import acceptance_map, store_config
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.outcomes import Outcome
+from taskpose_mjx.sim.sweep import (
     RandomizeConfig,
     majority_code,
     outcome_config,
@@ -35,10 +36,10 @@ def fake_outcome(errors: np.ndarray, threshold: float = 0.01) -> np.ndarray:
     tx, ty, tz, _, ry, rz = np.moveaxis(np.asarray(errors), -1, 0)
     near = (np.abs(tx) <= threshold + 1e-9) & (np.abs(ty) <= 0.02 + 1e-9)
     turn = np.abs(np.angle(np.exp(1j * rz)))  # wrapped |rz|
-    codes = np.full(tx.shape, acceptance_map.FAILURE, np.uint8)
-    codes[near & (turn <= 0.5)] = acceptance_map.SUCCESS
-    codes[near & (turn > 0.5) & (turn <= 1.0)] = acceptance_map.UNSTABLE
-    codes[(tz < -0.005) & (ry > 0.1)] = acceptance_map.INVALID
+    codes = np.full(tx.shape, Outcome.FAILURE, np.uint8)
+    codes[near & (turn <= 0.5)] = Outcome.SUCCESS
+    codes[near & (turn > 0.5) & (turn <= 1.0)] = Outcome.UNSTABLE
+    codes[(tz < -0.005) & (ry > 0.1)] = Outcome.INVALID
     return codes
 
 
@@ -60,6 +61,7 @@ class FakeSimulator:
 
     def __init__(self, cfg: FakeConfig):
         self.cfg = cfg
+        self.config = cfg
         self.batch_size = cfg.sim.batch_size
         self.steps_per_cell = 100
         self.batches = 0
@@ -91,7 +93,7 @@ class FakeSimulator:
 def sweep(store, grid=None, cfg=FakeConfig()):
     grid = tiny_grid() if grid is None else grid
     sim = FakeSimulator(cfg)
-    return run_sweep(store, grid, sim, cfg, progress=False), sim
+    return run_sweep(store, grid, sim, progress=False), sim
 
 
 def reference(grid: ErrorGrid) -> np.ndarray:
@@ -155,7 +157,7 @@ def test_changed_grid_is_refused_naming_both_hashes_and_the_difference(tmp_path)
     other = ErrorGrid((0.02, 0.02, 0.01), 0.005, (0.0, np.pi / 15, np.pi), np.pi / 15)
     with pytest.raises(acceptance_map.AcceptanceMapError) as info:
         sweep(store, grid=other)
-    new = acceptance_map.config_hash(outcome_config(other, FakeConfig()))
+    new = store_config.config_hash(outcome_config(other, FakeConfig()))
     message = str(info.value)
     assert old in message and new in message and old != new
     assert "grid.t_step: 0.01 -> 0.005" in message
@@ -188,6 +190,11 @@ def test_sigkill_at_random_points_then_resume_is_byte_identical(tmp_path):
         for _ in range(1 if run < 2 else 2):  # the last run is killed twice, resuming in between
             proc = subprocess.Popen(_sweep_script(store, sleep=0.01), stdout=subprocess.PIPE)
             assert proc.stdout.readline() == b"ready\n"  # imports done: the sweep starts now
+            # Kill at a random point of the sweep itself: on a loaded machine creating the store
+            # can take longer than the whole random wait.
+            deadline = time.monotonic() + 120
+            while not (store / "zarr.json").exists() and time.monotonic() < deadline:
+                time.sleep(0.01)
             time.sleep(rng.uniform(0.05, 1.2))
             killed = proc.poll() is None
             if killed:
@@ -236,7 +243,7 @@ def test_robustness_mode_writes_majority_code_and_success_rate(tmp_path):
     r = RandomizeConfig(n=5, seed=1, spread=0.9, fields=("threshold",))
     configs, values = physics_draws(FakeConfig(), r)
     sims = [FakeSimulator(c) for c in configs]
-    run_sweep(tmp_path / "r.zarr", grid, sims, FakeConfig(), randomize=r, progress=False)
+    run_sweep(tmp_path / "r.zarr", grid, sims, randomize=r, progress=False)
     amap = acceptance_map.open_acceptance(tmp_path / "r.zarr")
     errors = grid.errors(np.arange(grid.size))
     codes = np.stack([fake_outcome(errors, c.threshold) for c in configs])

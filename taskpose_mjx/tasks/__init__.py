@@ -1,1 +1,0 @@
-"""Tasks whose acceptable error space the sweep simulates."""
