@@ -7,6 +7,7 @@ Subcommands (each writes its raw results as JSON under --out and prints a markdo
     python benchmarks/physics.py thresholds   # slip / turn distributions of the lifted scan cells
     python benchmarks/physics.py timestep     # outcomes at the timestep and at half of it
     python benchmarks/physics.py select       # stratified agreement cells -> tests/data/agreement
+    python benchmarks/physics.py rim          # the bowl's rim grasp: tilt, radius, height
 
 Objects are the five procedural stand-ins and, with --mesh-dir (default ../shared/ycb when it
 exists), the five real YCB meshes, whose CoACD hulls come from tests/data/coacd.
@@ -356,9 +357,49 @@ def cmd_select(args, pool):
     write(args.out, "select", {}, "\n".join(lines))
 
 
+def neighbour_errors() -> np.ndarray:
+    """Zero error and its ten neighbours: +-5 mm along tx, ty, tz and +-5 degrees about rx, ry."""
+    errors = np.zeros((11, 6))
+    for k, (axis, v) in enumerate([(a, 0.005) for a in range(3)] + [(3, 0.0873), (4, 0.0873)]):
+        errors[1 + 2 * k, axis], errors[2 + 2 * k, axis] = v, -v
+    return errors
+
+
+def cmd_rim(args, pool):
+    """The bowl's rim grasp: tool z down, fingers closing radially, tilted about the rim's tangent;
+    for each tilt x TCP radius x TCP height, the outcomes of zero error and its ten neighbours
+    (`neighbour_errors`) on the stand-in and the real mesh."""
+    cfgs = object_configs(args.mesh_dir)
+    cfgs = {k: v for k, v in cfgs.items() if k.startswith("bowl")}
+    errors = neighbour_errors()
+    rows = []
+    lines = [
+        "outcomes of zero error, then +-5 mm tx, ty, tz and +-5 deg rx, ry (2 success, 3 unstable, "
+        "1 failure); turn in the hand at zero error",
+        "",
+        "| tilt (deg) | r (m) | z (m) | object | zero error | neighbours | successes | turn (deg) |",
+        "| ---: | ---: | ---: | --- | ---: | --- | ---: | ---: |",
+    ]
+    for tilt, r, z in itertools.product(args.tilts, args.radii, args.heights):
+        euler = (-(np.pi - np.radians(tilt)), 0.0, np.pi / 2)
+        for label, cfg in cfgs.items():
+            g = dataclasses.replace(cfg.object.grasp, pos=(r, 0.0, z), euler=euler)
+            c = dataclasses.replace(cfg, object=dataclasses.replace(cfg.object, grasp=g))
+            res = measure_all(c, errors, pool)
+            codes = [x["code"] for x in res]
+            turn = np.degrees(np.arccos(np.clip(res[0]["slip_cos"], -1, 1)))
+            rows.append({"tilt_deg": tilt, "r": r, "z": z, "object": label, "rows": res})
+            lines.append(
+                f"| {tilt:g} | {r:g} | {z:g} | {label} | {codes[0]} | "
+                f"{' '.join(map(str, codes[1:]))} | {codes.count(2)}/11 | {turn:.1f} |"
+            )
+            print(lines[-1], flush=True)
+    write(args.out, "rim", {"errors": errors.tolist(), "rows": rows}, "\n".join(lines))
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("command", choices=["creep", "scan", "thresholds", "timestep", "select"])
+    p.add_argument("command", choices=["creep", "scan", "thresholds", "timestep", "select", "rim"])
     default_mesh = ROOT.parent / "shared" / "ycb"
     p.add_argument("--mesh-dir", type=Path, default=default_mesh if default_mesh.exists() else None)
     p.add_argument("--which", choices=["both", "standin", "real"], default="both")
@@ -377,6 +418,9 @@ def main():
     p.add_argument("--iterations", type=int, nargs="+", default=[8])
     p.add_argument("--timeconsts", type=float, nargs="+", default=[0.02])
     p.add_argument("--impedances", nargs="+", default=["0.9:0.95"], help="dmin:dmax")
+    p.add_argument("--tilts", type=float, nargs="+", default=[5, 15, 20, 25, 30], help="rim")
+    p.add_argument("--radii", type=float, nargs="+", default=[0.071, 0.0748], help="rim")
+    p.add_argument("--heights", type=float, nargs="+", default=[0.035, 0.040, 0.043], help="rim")
     args = p.parse_args()
     os.environ.setdefault("TASKPOSE_CACHE", str(ROOT / "tests" / "data" / "coacd"))
     pool = make_pool(args.workers)

@@ -204,16 +204,7 @@ def test_zero_error_succeeds_on_procedural_objects(name):
     assert native_codes(grasp.default_config(name), np.zeros((1, 6)))[0] == Outcome.SUCCESS
 
 
-REAL_BOWL_TURNS = pytest.mark.xfail(
-    strict=True,
-    reason="the real bowl's curved wall rolls 19 degrees in the pads as it is lifted (unstable): "
-    "its default grasp tilt fits the stand-in's cone (docs/physics.md)",
-)
-
-
-@pytest.mark.parametrize(
-    "name", [pytest.param(n, marks=REAL_BOWL_TURNS) if n == "bowl" else n for n in OBJECTS]
-)
+@pytest.mark.parametrize("name", OBJECTS)
 def test_zero_error_succeeds_on_real_meshes(name, tmp_path, monkeypatch):
     mesh = YCB / objects.YCB_IDS[name] / "textured.obj"
     if not mesh.exists():
@@ -366,3 +357,50 @@ def test_a_pad_landing_on_the_top_never_pushes_harder_than_the_arm_can(real, tmp
     assert ms.stopped and grasp.classify(ms, cfg.task, np) == Outcome.FAILURE
     assert max(peak) > 0.5 * cfg.gripper.stop_force  # it did push, ...
     assert max(peak) <= cfg.gripper.arm_force  # ... never past what the arm can
+
+
+def _through_the_simulator(cfg: grasp.GraspConfig, errors: np.ndarray):
+    """Codes from the task's public simulator (native, one worker), and per cell the native
+    measures with the object's final tilt from upright (degrees) and final pad forces."""
+    errors = np.asarray(errors, float)
+    sim = dataclasses.replace(cfg.sim, backend="native", workers=1, batch_size=len(errors))
+    codes = tasks.simulate(dataclasses.replace(cfg, sim=sim), errors)
+    obj = objects.load_object(cfg.object)
+    m = scene.build_model(obj, cfg.gripper, cfg.sim)
+    params = grasp_native.native_params(cfg, m, obj.T_og)
+    poses = grasp_native.tool_poses(errors, params)
+    d = mujoco.MjData(m)
+    up = params.T_wo[:3, 2]
+    out = []
+    for i in range(len(errors)):
+        ms = grasp_native.measure(m, d, *(a[i] for a in poses), params)
+        axis = d.xmat[params.index.object_body].reshape(3, 3)[:, 2]
+        out.append((ms, float(np.degrees(np.arccos(np.clip(axis @ up, -1.0, 1.0))))))
+    return codes, out
+
+
+# Wide errors (3-4 cm, up to 30 degrees) that knock the mustard bottle onto its side during the
+# approach or the closing, without the protective stop firing: found by a native search of random
+# cells within 4 cm, 0.8 rad and any rz (docs/physics.md, named cases).
+KNOCKED_OVER = {
+    False: [
+        [-0.0178, 0.004, 0.0034, -0.0016, -0.1209, 0.4754],
+        [0.016, -0.0354, 0.0246, 0.1867, -0.4901, -0.9563],
+    ],
+    True: [
+        [0.0173, -0.0037, -0.0131, 0.3075, -0.0514, -1.1837],
+        [-0.0318, -0.0067, 0.0055, 0.0753, 0.0569, 3.0961],
+        [0.0018, -0.0109, 0.0112, -0.1787, -0.1382, -1.4467],
+    ],
+}
+
+
+@pytest.mark.parametrize("real", [False, True], ids=["standin", "real"])
+def test_a_knocked_over_object_is_a_failure(real, tmp_path, monkeypatch):
+    """The bottle ends on its side (its axis more than 45 degrees from upright, with no stop to
+    explain the failure): the cell is a failure, whatever its origin's or centre's height."""
+    cfg = _maybe_real("mustard_bottle", real, tmp_path, monkeypatch)
+    codes, cells = _through_the_simulator(cfg, KNOCKED_OVER[real])
+    for ms, tilt in cells:
+        assert tilt > 45.0 and not ms.stopped, (tilt, ms)
+    np.testing.assert_array_equal(codes, Outcome.FAILURE)

@@ -189,8 +189,8 @@ def test_default_grasp_is_top_down_near_the_top(models, name):
     T = m.T_og
     np.testing.assert_allclose(T, objects.default_config(name).grasp.matrix())
     np.testing.assert_allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-12)
-    # Tool z points down; the bowl's rim grasp leans 15 deg to lie flat on its sloping wall.
-    tilt = {"bowl": 15.0}.get(name, 0.0)
+    # Tool z points down; the bowl's rim grasp leans 30 deg (conf/object/bowl.yaml says why).
+    tilt = {"bowl": 30.0}.get(name, 0.0)
     assert np.degrees(np.arccos(-T[2, 2])) == pytest.approx(tilt, abs=1e-9)
     depth = m.extents[2] - T[2, 3]
     assert 0.010 <= depth <= 0.040, "pads (about 38 mm long) hold the top part"
@@ -215,10 +215,15 @@ def test_solid_grasp_closes_across_thinnest_side(models, name):
 
 @pytest.mark.parametrize("name", ["bowl", "mug"])
 def test_rim_grasp_straddles_the_wall(models, name):
-    """The TCP lies inside a wall hull, and the closing axis is radial."""
+    """The wall lies between the open pads, within 5 mm of the TCP along the closing axis (the
+    pads straddle it), and the closing axis is radial."""
     m = models[name]
     tcp = m.T_og[:3, 3]
-    assert any(_inside(tcp[None], h)[0] for h in m.hulls[1:])
+    s = np.linspace(-STROKE / 2, STROKE / 2, 171)  # every 0.5 mm between the open pads
+    line = tcp + s[:, None] * m.T_og[:3, 1]
+    inside = np.any([_inside(line, h) for h in m.hulls[1:]], axis=0)
+    assert inside.any() and not inside[0] and not inside[-1]
+    assert np.abs(s[inside]).min() <= 0.005
     axis_x = -0.0123 if name == "mug" else 0.0
     radial = (tcp - [axis_x, 0.0, tcp[2]]) / np.linalg.norm(tcp[:2] - [axis_x, 0.0])
     closing = m.T_og[:3, 1]

@@ -13,4 +13,5 @@ arm_kv_rot: 5.0      # ... and damping (N m s/rad)
 arm_force: 150.0     # force limit of the wrist (N): UR e-Series default force limit
 arm_torque: 10.0     # torque limit of the wrist (N m): UR5e tool force/torque sensor range
 stop_force: 100.0    # protective stop before the fingers close: wrist force above this (N) ...
-stop_torque: 6.0     # ... or torque above this (N m)
+stop_torque: 6.0     # ... or torque above this (N m), ...
+stop_filter: 0.0     # ... each step's load, unfiltered (a low-pass was studied: docs/physics.md)

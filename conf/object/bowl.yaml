@@ -5,18 +5,20 @@
 # to the whole real profile leans 31 deg and turns 20 deg in the hand when lifted (unstable).
 # Friction 0.5: dry polypropylene against a rubber-like pad, typical engineering-table range 0.4-0.6.
 # Header grasp on the rim: tool z down, rz = pi/2 so that the fingers close radially (tool y =
-# object x), tilted 15 deg about the rim's tangent (object y) so that the pads lie flat on the
-# leaning wall: euler = Ry(15 deg) * (rx = pi, rz = pi/2) = (-165 deg, 0, 90 deg). Held vertical, the
-# pads touch the real bowl's curved wall along a line and it turns 20 deg in the hand (unstable);
-# tilted it turns 5.5 deg (the stand-in 0 deg). TCP over the wall's middle (r = 0.0748 m at the TCP
-# height), 15 mm below the rim, pads straddling the wall. The bowl is symmetric: any rz is the same.
-# Real mesh: identity euler is upright.
+# object x), tilted 30 deg about the rim's tangent (object y): euler = Ry(30 deg) * (rx = pi,
+# rz = pi/2) = (-150 deg, 0, 90 deg); TCP at r = 0.071 m, 12 mm below the rim, the middle of the real
+# wall (3.5 mm thick, r 0.069-0.073 m there), the pads straddling it. Chosen by a search
+# (`benchmarks/physics.py grasp`, docs/physics.md): held vertical or tilted less, the pads touch the
+# real bowl's curved wall near one edge and it rolls 10-28 deg in the hand as it is lifted
+# (unstable; the earlier 15 deg tilt rolled 19 deg); at 30 deg the nominal grasp and its ten
+# neighbours 5 mm / 5 deg away succeed on the real mesh and on the stand-in. The bowl is symmetric:
+# any rz is the same. Real mesh: identity euler is upright.
 name: bowl
 mass: 0.147
 friction: 0.5
 grasp:
-  pos: [0.0748, 0.0, 0.040]
-  euler: [-2.8797932657906435, 0.0, 1.5707963267948966]
+  pos: [0.071, 0.0, 0.043]
+  euler: [-2.6179938779914944, 0.0, 1.5707963267948966]
 mesh: null
 scale: 1.0
 euler: [0.0, 0.0, 0.0]

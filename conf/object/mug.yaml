@@ -4,14 +4,18 @@
 # 3 handle bars: 16 hulls. The body axis is at x = -0.0123 (the bounds include the handle).
 # Friction 0.5: dry polypropylene against a rubber-like pad, typical engineering-table range 0.4-0.6.
 # Header grasp on the rim, opposite the handle: tool z down (rx = pi), rz = pi/2 so that the fingers
-# close radially along object x; TCP over the wall's middle (r = 0.0445 m from the axis at the TCP
-# height, x = -0.0123 - 0.0445), 15 mm below the rim, pads straddling the wall.
+# close radially along object x; TCP 41 mm from the axis (x = -0.0123 - 0.041), between the real
+# wall (r 0.039-0.041 m) and the stand-in's (r 0.042-0.045 m at that height), 21 mm below the rim,
+# pads straddling the wall. Lower than the first grasp (15 mm below the rim), whose pads pressed
+# the real mug's rolled lip (r up to 0.046 m over its top 8 mm) with their top edge, so that the
+# held mug crept 1.7 mm over the hold; here they lie on the straight wall below it (creep 0.2 mm;
+# `benchmarks/physics.py creep`, docs/physics.md).
 # Real mesh: identity euler is upright with the handle on +x, as here.
 name: mug
 mass: 0.118
 friction: 0.5
 grasp:
-  pos: [-0.0568, 0.0, 0.066]
+  pos: [-0.0533, 0.0, 0.060]
   euler: [3.141592653589793, 0.0, 1.5707963267948966]
 mesh: null
 scale: 1.0

@@ -7,6 +7,7 @@ workers: 0
 timestep: 0.004
 iterations: 20     # Newton (docs/physics.md: the solver study)
 ls_iterations: 20  # fewer let native elliptic-cone steps diverge when the arm pushes
+tolerance: 1.0e-8  # the solver's early exit (MuJoCo's default); 0 runs every iteration
 solver: newton
 cone: elliptic
 integrator: implicitfast

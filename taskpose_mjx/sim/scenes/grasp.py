@@ -74,6 +74,10 @@ class GripperConfig:
         stop_force: protective stop: a wrist force above this (N) before the fingers have closed
             stops the arm where it is and ends the cell as a failure.
         stop_torque: the same for the wrist torque (N m).
+        stop_filter: time constant (s) of a first-order low-pass filter on the wrist force and
+            torque that the stop reads; 0, the default, reads each step's load. Studied and not
+            adopted (docs/physics.md): 20 ms did not bring MJX jax and native MuJoCo closer, and
+            the later stop let a pad on a box top press 159 N, beyond the arm's 150 N.
     """
 
     name: str = "2f85"
@@ -90,6 +94,7 @@ class GripperConfig:
     arm_torque: float = 10.0
     stop_force: float = 100.0
     stop_torque: float = 6.0
+    stop_filter: float = 0.0
 
     def __post_init__(self):
         if self.name not in grippers.GRIPPERS:
@@ -97,7 +102,7 @@ class GripperConfig:
                 f"gripper.name must be one of {list(grippers.GRIPPERS)}, got {self.name!r}"
             )
         for f in dataclasses.fields(self):
-            if f.name != "name" and not getattr(self, f.name) > 0:
+            if f.name not in ("name", "stop_filter") and not getattr(self, f.name) > 0:
                 raise ValueError(f"gripper.{f.name} must be positive, got {getattr(self, f.name)}")
         if not 20.0 <= self.grip_force <= 235.0:
             raise ValueError(
@@ -107,6 +112,8 @@ class GripperConfig:
             raise ValueError(
                 f"gripper.close_speed must be at most the 2F-85's 0.15 m/s, got {self.close_speed}"
             )
+        if not self.stop_filter >= 0:
+            raise ValueError(f"gripper.stop_filter must be >= 0, got {self.stop_filter}")
         if self.stop_force >= self.arm_force or self.stop_torque >= self.arm_torque:
             raise ValueError("gripper.stop_force/stop_torque must lie below arm_force/arm_torque")
 
@@ -125,6 +132,8 @@ class SimConfig:
         iterations: constraint solver iterations.
         ls_iterations: line-search iterations; with elliptic cones, 8 let native Newton steps
             diverge where the arm pushes on an object, 20 do not.
+        tolerance: the solver's early-exit tolerance (MuJoCo's default 1e-8); 0 runs every
+            iteration, in every simulator alike.
         solver: `newton` or `cg`.
         cone: friction cone, `pyramidal` or `elliptic`.
         integrator: `implicitfast` or `euler`.
@@ -149,6 +158,7 @@ class SimConfig:
     timestep: float = 0.004
     iterations: int = 20
     ls_iterations: int = 20
+    tolerance: float = 1e-8
     solver: str = "newton"
     cone: str = "elliptic"
     integrator: str = "implicitfast"
@@ -176,6 +186,8 @@ class SimConfig:
         for field in ("timestep", "table_friction", "contact_timeconst", "impratio"):
             if not getattr(self, field) > 0:
                 raise ValueError(f"sim.{field} must be positive, got {getattr(self, field)}")
+        if not self.tolerance >= 0:
+            raise ValueError(f"sim.tolerance must be >= 0, got {self.tolerance}")
         for field in ("batch_size", "iterations", "ls_iterations", "naconmax", "njmax"):
             if int(getattr(self, field)) < 1:
                 raise ValueError(f"sim.{field} must be at least 1, got {getattr(self, field)}")
@@ -226,6 +238,7 @@ def build_spec(
     opt.timestep = sim.timestep
     opt.iterations = sim.iterations
     opt.ls_iterations = sim.ls_iterations
+    opt.tolerance = sim.tolerance
     opt.solver = _SOLVERS[sim.solver]
     opt.cone = _CONES[sim.cone]
     opt.integrator = _INTEGRATORS[sim.integrator]

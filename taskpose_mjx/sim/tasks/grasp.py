@@ -152,6 +152,7 @@ class RolloutParams:
     T_wo: np.ndarray  # (4, 4) the same resting pose: the object frame in the world
     com_z: np.ndarray  # () height of the object's centre of mass at rest
     vertices: np.ndarray  # (v, 3) the object's collision hull vertices, object frame
+    stop_gain: np.ndarray  # () gain of the stop's load filter per step, see `filtered_load`
     model: mujoco.MjModel = dataclasses.field(metadata={"static": True})  # warp makes data from it
     index: SceneIndex = dataclasses.field(metadata={"static": True})
     task: TaskConfig = dataclasses.field(metadata={"static": True})
@@ -288,6 +289,7 @@ def rollout_params(
         T_wo=t_wo,
         com_z=np.asarray(com_z),
         vertices=vertices,
+        stop_gain=np.asarray(cfg.sim.timestep / (cfg.gripper.stop_filter + cfg.sim.timestep)),
         model=m,
         index=idx,
         task=cfg.task,
@@ -333,9 +335,9 @@ class Measures(NamedTuple):
         finite: every state coordinate stayed finite at every step (and native MuJoCo raised no
             warning: it resets a diverged simulation by itself).
         speed: largest joint speed at any step.
-        stopped: the protective stop fired (wrist force or torque above its threshold before
+        stopped: the protective stop fired (filtered wrist force or torque above its threshold before
             the fingers closed).
-        peak_force: largest wrist force (N) before the fingers closed.
+        peak_force: largest filtered wrist force (N, what the stop reads) before the fingers closed.
         rise: how far the object's centre of mass rose from its resting height.
         clearance: height of the object's lowest hull vertex above the table at the end (m).
         touch: (2,) touch sensor readings of the two pads at the end (N).
@@ -403,6 +405,17 @@ def wrist_load(actuator_force, idx: SceneIndex, xp: ModuleType = np):
     """The force (N) and torque (N m) the wrist servos exert: what the arm's sensor reads."""
     f = actuator_force[xp.asarray(idx.arm_actuators)]
     return xp.linalg.norm(f[:3]), xp.linalg.norm(f[3:])
+
+
+def filtered_load(load, previous, gain: float):
+    """One step of the first-order low-pass filter on the wrist load that the protective stop reads.
+
+    Args:
+        load: this step's (force, torque) of `wrist_load`.
+        previous: the filtered load after the previous step (zeros at the start).
+        gain: `timestep / (gripper.stop_filter + timestep)`.
+    """
+    return previous + gain * (load - previous)
 
 
 def lowest_point(vertices, p_obj, r_obj, xp: ModuleType = np):

@@ -128,19 +128,21 @@ def measure(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> Measures:
         )
 
     def step(carry, k):
-        dx, kc, stopped, peak, speed, finite, rel_closed, rel_hold = carry
+        dx, kc, load, stopped, peak, speed, finite, rel_closed, rel_hold = carry
         target = grasp.wrist_target(pos, rot, params.back[kc], params.lift[kc], jp)
         dx = dx.replace(
             mocap_pos=dx.mocap_pos.at[idx.wrist_mocap].set(target),
             ctrl=dx.ctrl.at[idx.grip_actuator].set(params.grip[kc]),
         )
         dx = mjx.step(mx, dx)
-        force, torque = grasp.wrist_load(dx.actuator_force, idx, jp)
+        load = grasp.filtered_load(
+            jp.stack(grasp.wrist_load(dx.actuator_force, idx, jp)), load, params.stop_gain
+        )
         armed = k <= params.closed_step
         stopped = stopped | (
-            armed & ((force > gripper.stop_force) | (torque > gripper.stop_torque))
+            armed & ((load[0] > gripper.stop_force) | (load[1] > gripper.stop_torque))
         )
-        peak = jp.maximum(peak, jp.where(armed, force, 0.0))
+        peak = jp.maximum(peak, jp.where(armed, load[0], 0.0))
         speed = jp.maximum(speed, jp.max(jp.abs(dx.qvel)))
         finite = finite & jp.all(jp.isfinite(dx.qpos)) & jp.all(jp.isfinite(dx.qvel))
         rel = pose_in_tool(dx)
@@ -151,12 +153,14 @@ def measure(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> Measures:
             lambda new, old: jp.where(k == params.hold_step, new, old), rel, rel_hold
         )
         kc = jp.where(stopped, kc, jp.minimum(k + 1, last))
-        return (dx, kc, stopped, peak, speed, finite, rel_closed, rel_hold), None
+        return (dx, kc, load, stopped, peak, speed, finite, rel_closed, rel_hold), None
 
     rel0 = (jp.zeros(3, jp.float32), jp.eye(3, dtype=jp.float32))
     zero = jp.zeros((), jp.float32)
-    carry = (dx, jp.zeros((), jp.int32), jp.array(False), zero, zero, jp.array(True), rel0, rel0)
-    (dx, _, stopped, peak, speed, finite, rel_closed, rel_hold), _ = jax.lax.scan(
+    load0 = jp.zeros(2, jp.float32)
+    carry = (dx, jp.zeros((), jp.int32), load0, jp.array(False), zero, zero, jp.array(True))
+    carry = (*carry, rel0, rel0)
+    (dx, _, _, stopped, peak, speed, finite, rel_closed, rel_hold), _ = jax.lax.scan(
         step, carry, jp.arange(last + 1)
     )
     rel_end = pose_in_tool(dx)

@@ -85,7 +85,7 @@ def measure(
 ) -> grasp.Measures:
     """Simulates one grasp from its perturbed tool pose and returns the measures of its outcome.
 
-    The same protocol as `grasp.measure`, step for step (protective stop included).
+    The same protocol as `grasp_mjx.measure`, step for step (protective stop included).
 
     Args:
         m: the scene (as for the MJX rollout).
@@ -105,16 +105,18 @@ def measure(
     d.mocap_pos[idx.wrist_mocap], d.mocap_quat[idx.wrist_mocap] = start, quat
     targets = grasp.wrist_target(pos, rot, params.back[:, None], params.lift[:, None], np)
     last = len(targets) - 1
-    kc, stopped, peak, speed, finite = 0, False, 0.0, 0.0, True
+    kc, load, stopped, peak, speed, finite = 0, np.zeros(2), False, 0.0, 0.0, True
     rel_closed = rel_hold = (np.zeros(3), np.eye(3))
     for k in range(last + 1):
         d.mocap_pos[idx.wrist_mocap] = targets[kc]
         d.ctrl[idx.grip_actuator] = params.grip[kc]
         mujoco.mj_step(m, d)
-        force, torque = grasp.wrist_load(d.actuator_force, idx, np)
+        load = grasp.filtered_load(
+            np.stack(grasp.wrist_load(d.actuator_force, idx, np)), load, params.stop_gain
+        )
         if k <= params.closed_step:
-            stopped |= bool(force > gripper.stop_force or torque > gripper.stop_torque)
-            peak = max(peak, float(force))
+            stopped |= bool(load[0] > gripper.stop_force or load[1] > gripper.stop_torque)
+            peak = max(peak, float(load[0]))
         speed = max(speed, float(np.max(np.abs(d.qvel))))
         finite &= bool(np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)))
         if k == params.closed_step:
