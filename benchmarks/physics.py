@@ -7,7 +7,7 @@ Subcommands (each writes its raw results as JSON under --out and prints a markdo
     python benchmarks/physics.py thresholds   # slip / turn distributions of the lifted scan cells
     python benchmarks/physics.py timestep     # outcomes at the timestep and at half of it
     python benchmarks/physics.py select       # stratified agreement cells -> tests/data/agreement
-    python benchmarks/physics.py rim          # the bowl's rim grasp: tilt, radius, height
+    python benchmarks/physics.py rim          # a rim grasp (bowl, mug): tilt, radius, height
 
 Objects are the five procedural stand-ins and, with --mesh-dir (default ../shared/ycb when it
 exists), the five real YCB meshes, whose CoACD hulls come from tests/data/coacd.
@@ -280,6 +280,8 @@ def cmd_thresholds(args, pool):
 def cmd_timestep(args, pool):
     """Outcomes of the same near-grasp cells at the timestep and at half of it (and iterations)."""
     cfgs = object_configs(args.mesh_dir, args.which)
+    if args.objects:
+        cfgs = {k: v for k, v in cfgs.items() if k in args.objects}
     errors = near_cells(args.cells, args.seed + 1)
     payload = {"errors": errors.tolist(), "objects": {}}
     lines = [
@@ -327,6 +329,8 @@ def cmd_select(args, pool):
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for label, rows in objs.items():
+        if args.objects and label not in args.objects:
+            continue
         pool_e = [errors[label]]
         codes = [np.array([r["code"] for r in rows])]
         if label in wide:
@@ -365,25 +369,34 @@ def neighbour_errors() -> np.ndarray:
     return errors
 
 
+# Rim grasps: the body axis (object x of the axis) and the side of it the TCP sits on.
+RIM_AXIS = {"bowl": (0.0, 1.0), "mug": (-0.0123, -1.0)}
+
+
 def cmd_rim(args, pool):
-    """The bowl's rim grasp: tool z down, fingers closing radially, tilted about the rim's tangent;
-    for each tilt x TCP radius x TCP height, the outcomes of zero error and its ten neighbours
-    (`neighbour_errors`) on the stand-in and the real mesh."""
+    """A rim grasp of the bowl or the mug: tool z down, fingers closing radially, tilted about the
+    rim's tangent; for each tilt x TCP radius (from the body axis) x TCP height, the outcomes of
+    zero error and its ten neighbours (`neighbour_errors`) on the stand-in and the real mesh, and
+    the creep over the hold at zero error."""
+    name = args.rim_object
+    axis_x, side = RIM_AXIS[name]
     cfgs = object_configs(args.mesh_dir)
-    cfgs = {k: v for k, v in cfgs.items() if k.startswith("bowl")}
+    cfgs = {k: v for k, v in cfgs.items() if k.split(" ")[0] == name}
     errors = neighbour_errors()
     rows = []
     lines = [
         "outcomes of zero error, then +-5 mm tx, ty, tz and +-5 deg rx, ry (2 success, 3 unstable, "
         "1 failure); turn in the hand at zero error",
         "",
-        "| tilt (deg) | r (m) | z (m) | object | zero error | neighbours | successes | turn (deg) |",
-        "| ---: | ---: | ---: | --- | ---: | --- | ---: | ---: |",
+        "| tilt (deg) | r (m) | z (m) | object | zero error | neighbours | successes | turn (deg) "
+        "| creep (mm) |",
+        "| ---: | ---: | ---: | --- | ---: | --- | ---: | ---: | ---: |",
     ]
     for tilt, r, z in itertools.product(args.tilts, args.radii, args.heights):
         euler = (-(np.pi - np.radians(tilt)), 0.0, np.pi / 2)
         for label, cfg in cfgs.items():
-            g = dataclasses.replace(cfg.object.grasp, pos=(r, 0.0, z), euler=euler)
+            pos = (axis_x + side * r, 0.0, z)
+            g = dataclasses.replace(cfg.object.grasp, pos=pos, euler=euler)
             c = dataclasses.replace(cfg, object=dataclasses.replace(cfg.object, grasp=g))
             res = measure_all(c, errors, pool)
             codes = [x["code"] for x in res]
@@ -391,10 +404,11 @@ def cmd_rim(args, pool):
             rows.append({"tilt_deg": tilt, "r": r, "z": z, "object": label, "rows": res})
             lines.append(
                 f"| {tilt:g} | {r:g} | {z:g} | {label} | {codes[0]} | "
-                f"{' '.join(map(str, codes[1:]))} | {codes.count(2)}/11 | {turn:.1f} |"
+                f"{' '.join(map(str, codes[1:]))} | {codes.count(2)}/11 | {turn:.1f} "
+                f"| {1e3 * res[0]['creep']:.2f} |"
             )
             print(lines[-1], flush=True)
-    write(args.out, "rim", {"errors": errors.tolist(), "rows": rows}, "\n".join(lines))
+    write(args.out, f"rim_{name}", {"errors": errors.tolist(), "rows": rows}, "\n".join(lines))
 
 
 def main():
@@ -411,13 +425,16 @@ def main():
     p.add_argument("--only-timestep", action="store_true")
     p.add_argument("--wide", action="store_true", help="scan: the wide grid, to top classes up")
     p.add_argument("--topup", action="store_true", help="scan: more near cells, to top up")
-    p.add_argument("--objects", nargs="+", default=None, help="scan: only these object labels")
+    p.add_argument(
+        "--objects", nargs="+", default=None, help="scan, select, timestep: only these labels"
+    )
     p.add_argument("--cones", nargs="+", default=["pyramidal", "elliptic"])
     p.add_argument("--impratios", type=float, nargs="+", default=[1, 3, 10, 30, 100])
     p.add_argument("--solvers", nargs="+", default=["newton"])
     p.add_argument("--iterations", type=int, nargs="+", default=[8])
     p.add_argument("--timeconsts", type=float, nargs="+", default=[0.02])
     p.add_argument("--impedances", nargs="+", default=["0.9:0.95"], help="dmin:dmax")
+    p.add_argument("--rim-object", choices=sorted(RIM_AXIS), default="bowl", help="rim")
     p.add_argument("--tilts", type=float, nargs="+", default=[5, 15, 20, 25, 30], help="rim")
     p.add_argument("--radii", type=float, nargs="+", default=[0.071, 0.0748], help="rim")
     p.add_argument("--heights", type=float, nargs="+", default=[0.035, 0.040, 0.043], help="rim")

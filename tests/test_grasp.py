@@ -404,3 +404,28 @@ def test_a_knocked_over_object_is_a_failure(real, tmp_path, monkeypatch):
     for ms, tilt in cells:
         assert tilt > 45.0 and not ms.stopped, (tilt, ms)
     np.testing.assert_array_equal(codes, Outcome.FAILURE)
+
+
+# Found by the same search on the mug stand-in: a finger catches the mug, which rises 4 cm hanging
+# upside down from it while neither pad touches it.
+LIFTED_WITHOUT_BOTH_PADS = [
+    [
+        -0.027480739532523783,
+        -0.007575922061740501,
+        0.014529405633499755,
+        0.4260749460494168,
+        -0.6273022611413759,
+        -2.1221099306743847,
+    ]
+]
+
+
+def test_a_mug_caught_on_a_finger_is_a_failure():
+    """The mug rises with the gripper, upside down on a finger, touching neither pad: a failure
+    (not lifted between both pads), not an (unstable) success."""
+    cfg = grasp.default_config("mug")
+    codes, cells = _through_the_simulator(cfg, LIFTED_WITHOUT_BOTH_PADS)
+    for ms, tilt in cells:
+        assert ms.rise > 0.03 and tilt > 90.0 and ms.clearance > 0.01, (ms, tilt)
+        assert (ms.touch > cfg.task.touch_min).sum() == 0 and not ms.stopped
+    np.testing.assert_array_equal(codes, Outcome.FAILURE)

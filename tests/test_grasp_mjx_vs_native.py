@@ -28,9 +28,9 @@ from taskpose_mjx.sim.tasks import grasp, grasp_mjx, grasp_native
 AGREEMENT = Path(__file__).resolve().parent / "data" / "agreement"
 YCB = Path(__file__).resolve().parents[2] / "shared" / "ycb"
 COACD_CACHE = Path(__file__).resolve().parent / "data" / "coacd"
-# impl=jax compiles for minutes on multi-hull objects on 2 CPU cores and runs a stratified set in
-# about nine minutes: the slow set runs the one-hull box and the four-hull mustard bottle; the GPU
-# runs all five real meshes with warp.
+# impl=jax compiles for minutes on multi-hull objects on 2 CPU cores: the default suite runs 20 cells
+# per class of the one-hull box and the four-hull mustard bottle, the slow set their whole stored
+# sets (24 per class), the GPU all five real meshes with warp.
 JAX_OBJECTS = ("cracker_box", "mustard_bottle")
 MIN_PER_CLASS = 20
 CLASSES = (Outcome.FAILURE, Outcome.SUCCESS, Outcome.UNSTABLE)
@@ -88,37 +88,55 @@ def _check(native: np.ndarray, got: np.ndarray, label: str) -> None:
     assert min(a["recall"].values()) >= 0.9 and a["kappa"] >= 0.85, a
 
 
-# Clear cells of the cracker box: the nominal grasp (success), a 2 cm closing-axis error (a pad on
-# the top: the protective stop, failure) and a pre-grasp inside the table (invalid).
-CLEAR_CELLS = np.array(
+def _small_set(cfg: grasp.GraspConfig, name: str):
+    """The first `MIN_PER_CLASS` stored cells of each class as native MuJoCo simulates them now,
+    with their native measures (a physics change that empties a class fails here, loudly)."""
+    errors = _cells(name)
+    codes, ms = _native_measures(cfg, errors)
+    counts = np.bincount(codes, minlength=5)
+    assert all(counts[k] >= MIN_PER_CLASS for k in CLASSES), (
+        f"{name}: the stored cells no longer hold {MIN_PER_CLASS} native cells of each class "
+        f"({counts[1:].tolist()}); rerun benchmarks/physics.py scan and select"
+    )
+    take = np.concatenate([np.flatnonzero(codes == k)[:MIN_PER_CLASS] for k in CLASSES])
+    return errors[take], codes[take], [ms[i] for i in take]
+
+
+# One compilation per object: about 1 min for the one-hull box, 2-3 min for the four-hull bottle
+# on two idle cores, then 60 cells of 738 steps.
+@pytest.mark.parametrize(
+    "name",
     [
-        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        [0.02, 0.0, 0.0, 0.0, 0.0, 0.0],
-        [0.0, 0.0, 0.3, 0.0, 0.0, 0.0],
-    ]
+        "cracker_box",
+        pytest.param(
+            "mustard_bottle",
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="MJX jax presses the bottle's shoulder about 20 % harder than native "
+                "MuJoCo and trips the protective stop where native does not (docs/physics.md)",
+            ),
+        ),
+    ],
 )
-
-
-def test_jax_matches_native_codes_and_measures_on_clear_cells():
-    """A quick check of the rollout itself: codes, the object's rise and the pad forces."""
-    cfg = _cfg("cracker_box", impl="jax")
-    want, ms = _native_measures(cfg, CLEAR_CELLS)
-    np.testing.assert_array_equal(want, [Outcome.SUCCESS, Outcome.FAILURE, Outcome.INVALID])
+def test_jax_agrees_with_native_on_small_stratified_sets(name):
+    """20 native cells of each of failure, success and unstable: per-class recall >= 0.9 and
+    kappa >= 0.85; on the cells both call a success, the object's rise and the pad forces agree."""
+    cfg = _cfg(name, impl="jax")
+    errors, want, ms = _small_set(cfg, name)
     obj = objects.load_object(cfg.object)
     m = scene.build_model(obj, cfg.gripper, cfg.sim)
-    n = len(CLEAR_CELLS)
-    params = grasp_mjx.device_params(grasp.rollout_params(cfg, m, obj.T_og, "jax", n))
+    params = grasp_mjx.device_params(grasp.rollout_params(cfg, m, obj.T_og, "jax", len(errors)))
     got = jax.jit(jax.vmap(grasp_mjx.measure, in_axes=(None, 0, None)))(
-        mjx.put_model(m, impl="jax"), jp.asarray(CLEAR_CELLS, jp.float32), params
+        mjx.put_model(m, impl="jax"), jp.asarray(errors, jp.float32), params
     )
     codes = np.asarray(jax.vmap(lambda x: grasp.classify(x, cfg.task, jp))(got))
-    np.testing.assert_array_equal(codes, want)
-    lifted = want == Outcome.SUCCESS
+    both = (want == Outcome.SUCCESS) & (codes == Outcome.SUCCESS)
+    assert both.sum() >= MIN_PER_CLASS // 2
     rise = np.array([x.rise for x in ms])
-    np.testing.assert_allclose(np.asarray(got.rise)[lifted], rise[lifted], atol=3e-3)
+    np.testing.assert_allclose(np.asarray(got.rise)[both], rise[both], atol=3e-3)
     touch = np.array([x.touch for x in ms])
-    np.testing.assert_allclose(np.asarray(got.touch)[lifted], touch[lifted], rtol=0.05)
-    assert bool(np.asarray(got.stopped)[1]) and ms[1].stopped  # the pad on the top: a stop
+    np.testing.assert_allclose(np.asarray(got.touch)[both], touch[both], rtol=0.05)
+    _check(want, codes, f"{name} jax, {len(errors)} cells")
 
 
 @pytest.mark.slow
@@ -140,6 +158,7 @@ def test_simulate_mjx_pads_and_batches_without_changing_outcomes():
 
 
 @pytest.mark.slow
+@pytest.mark.gpu  # a warp test, though it runs on the CPU
 def test_warp_on_cpu_matches_native_on_a_few_cells():
     pytest.importorskip("mujoco_warp")
     cells = _cells("cracker_box")[::16]
