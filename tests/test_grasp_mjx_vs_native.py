@@ -9,6 +9,7 @@ per-class recall and Cohen's kappa against the design's bar (recall >= 0.9, kapp
 
 import dataclasses
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -26,7 +27,8 @@ from taskpose_mjx.sim.scenes import grasp as scene
 from taskpose_mjx.sim.tasks import grasp, grasp_mjx, grasp_native
 
 AGREEMENT = Path(__file__).resolve().parent / "data" / "agreement"
-YCB = Path(__file__).resolve().parents[2] / "shared" / "ycb"
+# The five real meshes: ../shared/ycb beside the checkout, or where TASKPOSE_YCB says (a GPU host).
+YCB = Path(os.environ.get("TASKPOSE_YCB", Path(__file__).resolve().parents[2] / "shared" / "ycb"))
 COACD_CACHE = Path(__file__).resolve().parent / "data" / "coacd"
 # impl=jax compiles for minutes on multi-hull objects on 2 CPU cores: the default suite runs 20 cells
 # per class of the one-hull box and the four-hull mustard bottle, the slow set their whole stored
