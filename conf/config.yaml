@@ -23,7 +23,7 @@ sim:
     n: 0
     seed: 0
     spread: 0.2
-    fields: [object.friction, object.mass, gripper.grip_force]
+    fields: [gripper.pad_friction, object.mass, gripper.grip_force]  # the pads' rubber is what holds
 
 hydra:
   output_subdir: null  # no .hydra/ folder: the store's attributes record the config

@@ -84,7 +84,7 @@ class RandomizeConfig:
     n: int = 0
     seed: int = 0
     spread: float = 0.2
-    fields: tuple[str, ...] = ("object.friction", "object.mass", "gripper.grip_force")
+    fields: tuple[str, ...] = ("gripper.pad_friction", "object.mass", "gripper.grip_force")
 
     def __post_init__(self):
         object.__setattr__(self, "fields", tuple(self.fields))

@@ -100,9 +100,11 @@ def rollout(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> jax.Array
 def measure(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> Measures:
     """Simulates one grasp and returns the measures its outcome is decided from.
 
+    The commands at step k are the schedule's at step k until the protective stop fires; from
+    then on they stay where they were (the arm stops and holds, the gripper keeps its command).
     The data is made inside, as impl=warp requires under vmap. Arguments as for `rollout`.
     """
-    idx = params.index
+    idx, gripper = params.index, params.gripper
     m = params.model
     dx = mjx.make_data(m, impl=params.impl, naconmax=params.naconmax, njmax=params.njmax)
     pos, quat, rot = tool_pose(error, params)
@@ -115,7 +117,7 @@ def measure(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> Measures:
         mocap_pos=dx.mocap_pos.at[idx.wrist_mocap].set(start),
         mocap_quat=dx.mocap_quat.at[idx.wrist_mocap].set(quat),
     )
-    fingers = jp.asarray(idx.finger_actuators)
+    last = params.back.shape[0] - 1
 
     def pose_in_tool(dx):
         return grasp.object_in_tool(
@@ -125,35 +127,60 @@ def measure(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> Measures:
             dx.xmat[idx.object_body].reshape(3, 3),
         )
 
-    def step(carry, x):
-        dx, rel = carry
-        back, lift, grip, k = x
+    def step(carry, k):
+        dx, kc, load, stopped, peak, speed, finite, rel_closed, rel_hold = carry
+        target = grasp.wrist_target(pos, rot, params.back[kc], params.lift[kc], jp)
         dx = dx.replace(
-            mocap_pos=dx.mocap_pos.at[idx.wrist_mocap].set(
-                grasp.wrist_target(pos, rot, back, lift, jp)
-            ),
-            ctrl=dx.ctrl.at[fingers].set(grip),
+            mocap_pos=dx.mocap_pos.at[idx.wrist_mocap].set(target),
+            ctrl=dx.ctrl.at[idx.grip_actuator].set(params.grip[kc]),
         )
         dx = mjx.step(mx, dx)
-        rel = jax.tree.map(
-            lambda new, old: jp.where(k == params.closed_step, new, old), pose_in_tool(dx), rel
+        load = grasp.filtered_load(
+            jp.stack(grasp.wrist_load(dx.actuator_force, idx, jp)), load, params.stop_gain
         )
-        return (dx, rel), None
+        armed = k <= params.closed_step
+        stopped = stopped | (
+            armed & ((load[0] > gripper.stop_force) | (load[1] > gripper.stop_torque))
+        )
+        peak = jp.maximum(peak, jp.where(armed, load[0], 0.0))
+        speed = jp.maximum(speed, jp.max(jp.abs(dx.qvel)))
+        finite = finite & jp.all(jp.isfinite(dx.qpos)) & jp.all(jp.isfinite(dx.qvel))
+        rel = pose_in_tool(dx)
+        rel_closed = jax.tree.map(
+            lambda new, old: jp.where(k == params.closed_step, new, old), rel, rel_closed
+        )
+        rel_hold = jax.tree.map(
+            lambda new, old: jp.where(k == params.hold_step, new, old), rel, rel_hold
+        )
+        kc = jp.where(stopped, kc, jp.minimum(k + 1, last))
+        return (dx, kc, load, stopped, peak, speed, finite, rel_closed, rel_hold), None
 
     rel0 = (jp.zeros(3, jp.float32), jp.eye(3, dtype=jp.float32))
-    steps = jp.arange(params.back.shape[0])
-    (dx, rel_closed), _ = jax.lax.scan(
-        step, (dx, rel0), (params.back, params.lift, params.grip, steps)
+    zero = jp.zeros((), jp.float32)
+    load0 = jp.zeros(2, jp.float32)
+    carry = (dx, jp.zeros((), jp.int32), load0, jp.array(False), zero, zero, jp.array(True))
+    carry = (*carry, rel0, rel0)
+    (dx, _, _, stopped, peak, speed, finite, rel_closed, rel_hold), _ = jax.lax.scan(
+        step, carry, jp.arange(last + 1)
     )
-    slip_t, slip_cos = grasp.slip(rel_closed, pose_in_tool(dx), jp)
+    rel_end = pose_in_tool(dx)
+    slip_t, slip_cos = grasp.slip(rel_closed, rel_end, jp)
+    creep, _ = grasp.slip(rel_hold, rel_end, jp)
+    p_obj, r_obj = dx.xpos[idx.object_body], dx.xmat[idx.object_body].reshape(3, 3)
     return Measures(
-        in_table=grasp.pregrasp_in_table(pos, rot, params.corners, params.task.pregrasp_offset, jp),
-        finite=jp.all(jp.isfinite(jp.concatenate([dx.qpos, dx.qvel]))),
-        speed=jp.max(jp.abs(dx.qvel)),
-        rise=dx.xpos[idx.object_body, 2] - params.object_qpos[2],
+        in_table=grasp.pregrasp_in_table(
+            pos, rot, params.corners, params.radii, params.task.pregrasp_offset, jp
+        ),
+        finite=finite,
+        speed=speed,
+        stopped=stopped,
+        peak_force=peak,
+        rise=dx.xipos[idx.object_body, 2] - params.com_z,
+        clearance=grasp.lowest_point(params.vertices, p_obj, r_obj, jp),
         touch=dx.sensordata[jp.asarray(idx.pad_sensors)],
         slip_t=slip_t,
         slip_cos=slip_cos,
+        creep=creep,
     )
 
 
