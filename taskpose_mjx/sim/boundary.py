@@ -29,6 +29,37 @@ import numpy as np
 
 Thunk = Callable[[], np.ndarray]
 
+# On the CPU, jaxlib 0.10.0 to 0.11.0 splits a batched LAPACK call whose estimated work reaches
+# this many flops into chunks, schedules them on XLA:CPU's intra-op thread pool and blocks the
+# calling thread until they are done (`ParallelBatchMap` in jaxlib/cpu/lapack_kernels.cc). The
+# calling thread is a worker of that same pool, and each MJX step factorises the mass matrix, the
+# Newton Hessian and the implicit integrator's matrix with batched Cholesky calls, which XLA runs
+# concurrently: once every worker (two on a 2-core machine) waits in such a call, no thread is left
+# to run the chunks and the batch never finishes, with no CPU in use. A call below the threshold
+# runs inline and cannot wait. jaxlib estimates a Cholesky factorisation at n**3 / 3 flops; later
+# jaxlib builds run every call inline (jax commit 859992407d), where the slicing below is harmless.
+_LAPACK_INLINE_FLOPS = 200_000
+
+
+def lapack_inline_batch(nv: int) -> int | None:
+    """The largest vmapped batch whose (nv, nv) Cholesky factorisations jaxlib runs inline on the CPU.
+
+    Args:
+        nv: the size of the factorised matrices (a MuJoCo model's degrees of freedom).
+
+    Returns:
+        The batch size, or None when any batch runs inline (a matrix too small for jaxlib's cost
+        estimate to count).
+    """
+    flops = nv**3 // 3
+    return -(-_LAPACK_INLINE_FLOPS // flops) if flops else None
+
+
+def slices(batch_size: int, limit: int | None) -> tuple[int, int]:
+    """(count, size) of the equal slices, each at most `limit` (None: no limit), a batch runs as."""
+    count = 1 if limit is None else -(-batch_size // limit)
+    return count, -(-batch_size // count)
+
 
 class Simulator(Protocol):
     """What the sweep runner and the experiments need of a simulator.
@@ -126,6 +157,14 @@ class VmapSimulator(_Batches):
         steps_per_cell: physics steps (or solver iterations) per cell.
         config: the task config, every choice resolved.
         metadata: JSON-safe store attributes.
+        slice_limit: the most cells one vmapped call may hold (None: no limit). A larger batch
+            runs as equal slices under the limit, one after another inside the same jitted call
+            (`lax.map` of the vmapped cell), padded by repeating its first error and cut back:
+            MJX jax on the CPU passes `lapack_inline_batch(m.nv)` (see `_LAPACK_INLINE_FLOPS`).
+
+    Attributes:
+        slices: how many slices a batch runs as (1: one vmapped call).
+        slice_size: the cells of each slice.
     """
 
     def __init__(
@@ -137,10 +176,12 @@ class VmapSimulator(_Batches):
         steps_per_cell: int,
         config: Any,
         metadata: dict,
+        slice_limit: int | None = None,
     ):
         super().__init__(batch_size, steps_per_cell, config, metadata)
         self._model = model
-        self._cells = _batched(cell)
+        self.slices, self.slice_size = slices(self.batch_size, slice_limit)
+        self._cells = _batched(cell, self.slices, self.slice_size, self.batch_size)
 
     def dispatch(self, errors: np.ndarray) -> Thunk:
         """Starts (batch_size, 6) errors on the device; the thunk blocks and gives uint8 codes."""
@@ -152,12 +193,25 @@ class VmapSimulator(_Batches):
 
 
 @functools.cache
-def _batched(cell: Callable[[Any, Any], Any]) -> Callable[[Any, Any], Any]:
-    # One jitted function per cell function: simulators of the same task (other objects, other
-    # draws) reuse its compilations wherever their models' static fields agree.
+def _batched(
+    cell: Callable[[Any, Any], Any], count: int, size: int, batch_size: int
+) -> Callable[[Any, Any], Any]:
+    # One jitted function per cell function and slicing: simulators of the same task (other
+    # objects, other draws) reuse its compilations wherever their models' static fields agree.
     import jax  # here, not at the top: pool workers import this module
+    import jax.numpy as jp
 
-    return jax.jit(jax.vmap(cell, in_axes=(None, 0)))
+    cells = jax.vmap(cell, in_axes=(None, 0))
+    if count == 1:
+        return jax.jit(cells)
+
+    def sliced(model: Any, errors: jax.Array) -> jax.Array:
+        extra = count * size - batch_size  # fewer than `count`: repeats of the first error
+        errors = jp.concatenate([errors, jp.broadcast_to(errors[:1], (extra, errors.shape[1]))])
+        codes = jax.lax.map(lambda e: cells(model, e), errors.reshape(count, size, -1))
+        return codes.reshape(-1)[:batch_size]
+
+    return jax.jit(sliced)
 
 
 _WORKER_STATE: Any = None  # what `init` built in this pool process

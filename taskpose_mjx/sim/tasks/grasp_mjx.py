@@ -172,6 +172,11 @@ def make_simulator(cfg: GraspConfig, obj: objects.ObjectModel) -> boundary.VmapS
     m = build_model(obj, cfg.gripper, cfg.sim)
     impl = cfg.sim.impl
     params = grasp.rollout_params(cfg, m, obj.T_og, impl, cfg.sim.batch_size)
+    # On the CPU a batch larger than jaxlib's inline LAPACK limit deadlocks (see
+    # boundary._LAPACK_INLINE_FLOPS; 219 cells for the grasp scenes' nv = 14): it runs as equal
+    # slices under the limit inside the same jitted call. Measured on two shared cores, it costs
+    # nothing: 50.3 ms of CPU per cell as 2 x 128, 50.5 ms in one vmap of 218.
+    cpu = impl == "jax" and jax.default_backend() == "cpu"
     return boundary.VmapSimulator(
         _cell,
         (mjx.put_model(m, impl=impl), device_params(params)),
@@ -179,4 +184,5 @@ def make_simulator(cfg: GraspConfig, obj: objects.ObjectModel) -> boundary.VmapS
         steps_per_cell=len(params.back),
         config=cfg,
         metadata=grasp.metadata(cfg, obj),
+        slice_limit=boundary.lapack_inline_batch(m.nv) if cpu else None,
     )
