@@ -14,6 +14,9 @@ defaults:
 
 store: maps/${hydra:runtime.choices.task}/${hydra:runtime.choices.object}.zarr
 progress: true
+# Seconds to wait for one batch's results (after its compilation) before the sweep stops with
+# an error naming the stalled batch; the chunks finished until then stay saved. null: no limit.
+collect_timeout_s: 600
 
 sim:
   # Robustness mode: simulate each cell under n physics draws (the nominal one first), writing

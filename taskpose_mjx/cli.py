@@ -13,6 +13,7 @@ import dataclasses
 import importlib
 import os
 import sys
+import threading
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
@@ -23,13 +24,15 @@ import numpy as np
 
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.sim import tasks
-from taskpose_mjx.sim.sweep import RandomizeConfig, physics_draws
+from taskpose_mjx.sim.sweep import DEFAULT_COLLECT_TIMEOUT_S, RandomizeConfig, physics_draws
 
 TASK_KEYS = ("task", "object", "gripper", "sim")
 GRID_KEYS = ("t_limits", "t_step", "r_limits", "r_step")
-SWEEP_KEYS = frozenset({*TASK_KEYS, "grid", "store", "progress"})
+SWEEP_KEYS = frozenset({*TASK_KEYS, "grid", "store", "progress", "collect_timeout_s"})
+OPTIONAL_KEYS = frozenset({"progress", "collect_timeout_s"})
 RENDER_KEYS = frozenset({*SWEEP_KEYS, "error", "out_dir", "width", "height"})
 EXIT_BAD_CONFIG = 2
+EXIT_STALLED = 3
 
 
 class ConfigError(ValueError):
@@ -46,6 +49,7 @@ class SweepJob:
       grid: the error grid.
       store: the store path.
       progress: whether to show a progress bar.
+      collect_timeout_s: seconds the runner waits for one batch's codes (None: forever).
       randomize: the physics draws (`sim.randomize`).
       draw_configs: the task config of each draw, the nominal one first (one when not randomised).
     """
@@ -57,6 +61,7 @@ class SweepJob:
     progress: bool
     randomize: RandomizeConfig
     draw_configs: list
+    collect_timeout_s: float | None = None
 
 
 def grid_from_dict(d: Mapping) -> ErrorGrid:
@@ -112,7 +117,7 @@ def _task_config(d: Mapping, task_name: str) -> tuple[tasks.Task, Any]:
 
 def _check_keys(d: Mapping, allowed: frozenset) -> None:
     unknown = sorted(set(d) - allowed)
-    missing = sorted(allowed - set(d) - {"progress"})
+    missing = sorted(allowed - set(d) - OPTIONAL_KEYS)
     if unknown or missing:
         raise ConfigError(f"config: unknown top-level keys {unknown}, missing {missing}")
 
@@ -122,7 +127,7 @@ def sweep_job(d: Mapping, task_name: str) -> SweepJob:
 
     Args:
       d: the resolved config as plain containers (keys task, object, gripper, sim, grid, store and
-        optionally progress).
+        optionally progress and collect_timeout_s).
       task_name: the selected task (the Hydra choice of the `task` group).
 
     Returns:
@@ -141,7 +146,14 @@ def sweep_job(d: Mapping, task_name: str) -> SweepJob:
     except ValueError as e:
         raise ConfigError(str(e)) from None
     progress = bool(d.get("progress", True))
-    return SweepJob(task, task_config, grid, Path(d["store"]), progress, randomize, configs)
+    timeout = d.get("collect_timeout_s", DEFAULT_COLLECT_TIMEOUT_S)
+    if timeout is not None and (
+        isinstance(timeout, bool) or not isinstance(timeout, int | float) or not timeout > 0
+    ):
+        raise ConfigError(f"collect_timeout_s must be a positive number or null, got {timeout!r}")
+    return SweepJob(
+        task, task_config, grid, Path(d["store"]), progress, randomize, configs, timeout
+    )
 
 
 def _fail(prog: str, e: Exception) -> None:
@@ -164,7 +176,7 @@ def _sweep_app(cfg: Any) -> None:
         check_resumable,
         open_acceptance,
     )
-    from taskpose_mjx.sim.sweep import outcome_config, run_sweep
+    from taskpose_mjx.sim.sweep import SweepStalledError, outcome_config, run_sweep
 
     try:
         job = sweep_job(*_resolved(cfg))
@@ -186,13 +198,32 @@ def _sweep_app(cfg: Any) -> None:
             simulators if job.randomize.active else simulators[0],
             randomize=job.randomize,
             progress=job.progress,
+            collect_timeout_s=job.collect_timeout_s,
         )
     except AcceptanceMapError as e:
         _fail("taskpose-sweep", e)
+    except SweepStalledError as e:
+        print(f"taskpose-sweep: error: {e}", file=sys.stderr, flush=True)
+        _exit_stalled(simulators)
     finally:
         for simulator in simulators:
             simulator.close()
     print(f"{job.store}: {summary.line()}")
+
+
+def _exit_stalled(simulators: list) -> None:
+    """Ends the process after a stall, whatever the stalled computation still holds.
+
+    Closing a process pool waits for its busy workers, and so do the interpreter's exit handlers:
+    each simulator gets a few seconds to close, then the process exits without them. The store
+    needs nothing more: every chunk was written and flagged as it completed.
+    """
+    closer = threading.Thread(target=lambda: [s.close() for s in simulators], daemon=True)
+    closer.start()
+    closer.join(timeout=10)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(EXIT_STALLED)
 
 
 def render_job(d: Mapping, task_name: str) -> tuple[tasks.Task, Any, np.ndarray]:

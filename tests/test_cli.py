@@ -66,6 +66,31 @@ def test_sweep_job_converts_to_frozen_config_and_refuses_typos():
         sweep_job(sweep_dict(), "juggle")
 
 
+def test_collect_timeout_defaults_and_refuses_a_bad_value():
+    from taskpose_mjx.sim.sweep import DEFAULT_COLLECT_TIMEOUT_S
+
+    assert sweep_job(sweep_dict(), "grasp").collect_timeout_s == DEFAULT_COLLECT_TIMEOUT_S
+    assert sweep_job(sweep_dict(collect_timeout_s=None), "grasp").collect_timeout_s is None
+    assert sweep_job(sweep_dict(collect_timeout_s=30), "grasp").collect_timeout_s == 30
+    for bad in (0, -1, "10", True):
+        with pytest.raises(ConfigError, match="collect_timeout_s must be a positive number"):
+            sweep_job(sweep_dict(collect_timeout_s=bad), "grasp")
+
+
+@pytest.mark.slow  # one process-pool start-up, about half a minute on a loaded 2-core box
+def test_stalled_sweep_exits_with_one_line_naming_the_batch(tmp_path):
+    tiny = ["grid.t_limits=[0,0,0]", f"grid.r_limits=[0,0,{np.pi}]", f"grid.r_step={np.pi / 6}"]
+    # No native batch finishes in a millisecond: to the watchdog, the first collect stalls.
+    command = [*SWEEP, "sim=native", "sim.workers=1", "sim.batch_size=8", "progress=false", *tiny]
+    proc = run([*command, "store=m.zarr", "collect_timeout_s=0.001"], tmp_path)
+    assert proc.returncode == 3, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("taskpose-sweep: error: batch 0 "), lines
+    assert "cell 0, grid index (0, 0, 0, 0, 0, 0), chunk (0, 0, 0)" in lines[0]
+    assert "re-running the same command resumes" in lines[0]
+    assert acceptance_map.open_acceptance(tmp_path / "m.zarr").complete == 0.0
+
+
 def test_sim_randomize_gives_nominal_then_drawn_configs():
     d = sweep_dict(sim={"backend": "native", "randomize": {"n": 3, "seed": 0, "spread": 0.2}})
     job = sweep_job(d, "grasp")

@@ -7,6 +7,10 @@ completed; a chunk is written, then flagged done, as soon as its last cell is kn
 flagged chunks. The simulator's `dispatch` is the batch boundary (`boundary.py`): where
 `jit(vmap(rollout))` (MJX) or the process pool (native) runs.
 
+A watchdog bounds every collect: a simulator that gives no codes for a batch within
+`collect_timeout_s` raises `SweepStalledError` naming the batch, its first cell and its chunk. The
+chunks written until then stay written, so re-running resumes after them.
+
 Robustness mode: given K simulators (the nominal physics and K - 1 seeded draws of friction, mass and
 finger force, `physics_draws`), every batch goes to all K; the map's `outcome` gets the majority code
 and `success_rate` the fraction of draws that succeeded.
@@ -16,6 +20,7 @@ import collections
 import dataclasses
 import math
 import os
+import threading
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
@@ -31,6 +36,27 @@ from taskpose_mjx.sim.boundary import Simulator, pad
 # Settings (of `sim`) that change how fast a sweep runs, never which outcome a cell gets; a store
 # may be resumed with different values of these.
 EXECUTION_KEYS = frozenset({"batch_size", "workers"})
+
+# How long a collect waits for one simulator's codes of one batch before the sweep is declared
+# stalled. Compilation happens in `dispatch`, so this bounds simulation alone: an MJX jax batch of
+# 256 cells takes about 15 s on two CPU cores, a GPU batch seconds.
+DEFAULT_COLLECT_TIMEOUT_S = 600.0
+
+
+class SweepStalledError(RuntimeError):
+    """A simulator gave no codes for a batch within the collect timeout.
+
+    Attributes:
+      batch: the batch's ordinal in this run (0 is the first one dispatched).
+      first_cell: flat index of the batch's first cell.
+      chunk: index of the chunk that cell belongs to.
+      saved_chunks: chunks this run had written (and flagged done) before the stall.
+    """
+
+    def __init__(self, message: str, batch: int, first_cell: int, chunk: tuple, saved_chunks: int):
+        super().__init__(message)
+        self.batch, self.first_cell, self.chunk = batch, first_cell, chunk
+        self.saved_chunks = saved_chunks
 
 
 @dataclasses.dataclass(frozen=True)
@@ -183,8 +209,46 @@ def outcome_config(
 
 @dataclasses.dataclass
 class _Batch:
+    index: int  # ordinal of the batch in this run
     flat: np.ndarray  # flat cell indices, at most batch_size of them
     segments: list[tuple[tuple[int, ...], int, int]]  # (chunk index, offset in chunk, count)
+
+
+class _Stalled(Exception):
+    """The thunk of draw `draw` did not return within the timeout."""
+
+    def __init__(self, draw: int):
+        self.draw = draw
+
+
+def _wait_codes(thunks: list, timeout: float | None) -> np.ndarray:
+    """`np.stack` of the thunks' codes, each thunk given `timeout` seconds (None: no limit).
+
+    A thunk blocks in C (an MJX device array, a process pool's futures) and cannot be interrupted;
+    it runs in a daemon thread so that the runner can give up on it, and the process can still
+    exit, when it never returns. The wait also leaves Ctrl-C working in the main thread.
+    """
+    codes = []
+    for draw, thunk in enumerate(thunks):
+        box: list = []
+        done = threading.Event()
+
+        def run(thunk=thunk, box=box, done=done) -> None:
+            try:
+                box.append((True, np.asarray(thunk())))
+            except BaseException as e:  # noqa: BLE001 - re-raised in the runner's thread
+                box.append((False, e))
+            finally:
+                done.set()
+
+        threading.Thread(target=run, name=f"taskpose-collect-{draw}", daemon=True).start()
+        if not done.wait(timeout):
+            raise _Stalled(draw)
+        ok, value = box[0]
+        if not ok:
+            raise value
+        codes.append(value)
+    return np.stack(codes)
 
 
 def _chunk_cells(amap: acceptance_map.AcceptanceMap, chunk: tuple[int, ...]) -> np.ndarray:
@@ -199,7 +263,7 @@ def _batches(
 ) -> Iterator[_Batch]:
     flat: list[np.ndarray] = []
     segments: list[tuple[tuple[int, ...], int, int]] = []
-    filled = 0
+    filled = index = 0
     for chunk in chunks:
         cells = _chunk_cells(amap, chunk)
         offset = 0
@@ -210,10 +274,11 @@ def _batches(
             offset += take
             filled += take
             if filled == batch_size:
-                yield _Batch(np.concatenate(flat), segments)
+                yield _Batch(index, np.concatenate(flat), segments)
                 flat, segments, filled = [], [], 0
+                index += 1
     if filled:
-        yield _Batch(np.concatenate(flat), segments)
+        yield _Batch(index, np.concatenate(flat), segments)
 
 
 def run_sweep(
@@ -223,6 +288,7 @@ def run_sweep(
     *,
     randomize: RandomizeConfig | None = None,
     progress: bool = True,
+    collect_timeout_s: float | None = DEFAULT_COLLECT_TIMEOUT_S,
 ) -> SweepSummary:
     """Simulates every cell of `grid` not yet in the store and writes the outcome codes.
 
@@ -234,6 +300,8 @@ def run_sweep(
         covers the (first) simulator's `config` without execution settings.
       randomize: the physics draws the simulators were built from (robustness mode).
       progress: whether to show a tqdm bar (cells done, cells/s, env-steps/s) on stderr.
+      collect_timeout_s: seconds to wait for one simulator's codes of one batch (after its
+        dispatch returned, i.e. after any compilation); None waits forever.
 
     Returns:
       The summary, also stored as the map's `summary` attribute when this run simulated cells.
@@ -241,8 +309,12 @@ def run_sweep(
     Raises:
       acceptance_map.AcceptanceMapError: when the store cannot be created or resumed.
       ValueError: when the simulators disagree on the batch size, do not match `randomize.n`, or
-        return codes of a wrong shape or outside 1..4.
+        return codes of a wrong shape or outside 1..4, or `collect_timeout_s` is not positive.
+      SweepStalledError: when a batch's codes do not come within `collect_timeout_s`; the chunks
+        completed before it are in the store.
     """
+    if collect_timeout_s is not None and not collect_timeout_s > 0:
+        raise ValueError(f"collect_timeout_s must be positive or None, got {collect_timeout_s!r}")
     start = time.perf_counter()
     sims = list(simulator) if isinstance(simulator, Sequence) else [simulator]
     draws = max(randomize.n, 1) if randomize is not None else 1
@@ -279,11 +351,29 @@ def run_sweep(
     )
     buffers: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
     filled: collections.Counter = collections.Counter()
-    computed = 0
+    computed = saved = saved_cells = 0
+
+    def stalled(batch: _Batch, draw: int) -> SweepStalledError:
+        first = int(batch.flat[0])
+        chunk = batch.segments[0][0]
+        which = f" (physics draw {draw})" if draws > 1 else ""
+        message = (
+            f"batch {batch.index} of this run ({len(batch.flat)} cells from cell {first}, grid "
+            f"index {tuple(int(i) for i in np.unravel_index(first, grid.shape))}, chunk "
+            f"{chunk}) gave no result within collect_timeout_s={collect_timeout_s:g} s: the "
+            f"simulator{which} stalled. {saved} chunks completed by this run are saved in "
+            f"{amap.path} ({grid.size - remaining + saved_cells} of {grid.size} cells in all); "
+            f"re-running the same command resumes. If a batch can take that long, raise "
+            f"collect_timeout_s."
+        )
+        return SweepStalledError(message, batch.index, first, chunk, saved)
 
     def collect(batch: _Batch, thunks: list) -> None:
-        nonlocal computed
-        codes = np.stack([np.asarray(t()) for t in thunks])
+        nonlocal computed, saved, saved_cells
+        try:
+            codes = _wait_codes(thunks, collect_timeout_s)
+        except _Stalled as e:
+            raise stalled(batch, e.draw) from None
         if codes.shape != (draws, batch_size):
             raise ValueError(
                 f"simulators returned codes of shape {codes.shape[1:]}, not ({batch_size},)"
@@ -306,6 +396,8 @@ def run_sweep(
                     chunk, buf.reshape(shape), rates.reshape(shape) if draws > 1 else None
                 )
                 del buffers[chunk], filled[chunk]
+                saved += 1
+                saved_cells += size
         computed += len(batch.flat)
         bar.update(len(batch.flat))
         steps_per_s = computed * steps_per_cell / max(time.perf_counter() - start, 1e-9)
