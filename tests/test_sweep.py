@@ -6,6 +6,7 @@ import random
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.outcomes import Outcome
 from taskpose_mjx.sim.sweep import (
     RandomizeConfig,
+    SweepStalledError,
     majority_code,
     outcome_config,
     physics_draws,
@@ -215,6 +217,133 @@ def test_sigkill_at_random_points_then_resume_is_byte_identical(tmp_path):
         assert resumed.complete == 1.0
         assert resumed.outcome[...].tobytes() == expected.tobytes()
         assert not list(store.rglob("*.partial"))
+
+
+class StallingSimulator(FakeSimulator):
+    """A fake whose thunk of batch `stall_at` never returns (until `release` is set)."""
+
+    def __init__(self, cfg: FakeConfig, stall_at: int, release: threading.Event):
+        super().__init__(cfg)
+        self.stall_at, self.release = stall_at, release
+
+    def dispatch(self, errors: np.ndarray):
+        thunk = super().dispatch(errors)
+        if self.batches - 1 != self.stall_at:
+            return thunk
+
+        def stalled() -> np.ndarray:
+            # Bounded only so that a broken watchdog fails this test instead of hanging it.
+            self.release.wait(60)
+            return thunk()
+
+        return stalled
+
+
+@pytest.fixture
+def release():
+    event = threading.Event()
+    yield event
+    event.set()  # lets the abandoned collect thread end
+
+
+def test_stalled_batch_raises_naming_it_and_keeps_the_completed_chunks(tmp_path, release):
+    grid, store = tiny_grid(), tmp_path / "m.zarr"
+    sim = StallingSimulator(FakeConfig(), stall_at=45, release=release)
+    with pytest.raises(SweepStalledError) as info:
+        run_sweep(store, grid, sim, progress=False, collect_timeout_s=0.5)
+    # Batches of 64 cells in chunk order, chunks of 1350: batch 45 starts at cell 2880, in chunk
+    # (2, 0, 0); the 2880 cells before it fill chunks 0 and 1 and 180 cells of chunk 2.
+    e = info.value
+    assert (e.batch, e.first_cell, e.chunk, e.saved_chunks) == (45, 2880, (2, 0, 0), 2)
+    message = str(e)
+    assert "batch 45 " in message and "cell 2880" in message and "chunk (2, 0, 0)" in message
+    assert "collect_timeout_s=0.5 s" in message and "2700 of 6750 cells" in message
+    assert "re-running the same command resumes" in message
+    assert sim.batches == 47  # the stalled batch and the one in flight behind it, no more
+    # The store, reopened: chunks 0 and 1 are written and flagged, nothing else is.
+    expected = reference(grid)
+    amap = acceptance_map.open_acceptance(store)
+    np.testing.assert_array_equal(amap.done_chunks().ravel(), [1, 1, 0, 0, 0])
+    np.testing.assert_array_equal(amap.outcome[:2], expected[:2])
+    assert not amap.outcome[2:].any()
+    # Re-running resumes after them and completes the same map as an uninterrupted sweep.
+    summary, _ = sweep(store)
+    assert summary.computed == grid.size - 2700
+    np.testing.assert_array_equal(acceptance_map.open_acceptance(store).outcome[...], expected)
+
+
+def test_stalled_draw_is_named_in_robustness_mode(tmp_path, release):
+    r = RandomizeConfig(n=2, seed=0, fields=("threshold",))
+    configs, _ = physics_draws(FakeConfig(), r)
+    sims = [FakeSimulator(configs[0]), StallingSimulator(configs[1], stall_at=0, release=release)]
+    with pytest.raises(SweepStalledError, match=r"batch 0 .*physics draw 1\) stalled"):
+        run_sweep(
+            tmp_path / "r.zarr",
+            tiny_grid(),
+            sims,
+            randomize=r,
+            progress=False,
+            collect_timeout_s=0.2,
+        )
+
+
+def test_collect_timeout_must_be_positive(tmp_path):
+    with pytest.raises(ValueError, match="collect_timeout_s must be positive"):
+        run_sweep(
+            tmp_path / "m.zarr",
+            tiny_grid(),
+            FakeSimulator(FakeConfig()),
+            progress=False,
+            collect_timeout_s=0,
+        )
+
+
+def test_a_thunk_error_reaches_the_caller(tmp_path):
+    class Failing(FakeSimulator):
+        def dispatch(self, errors):
+            def thunk():
+                raise RuntimeError("device lost")
+
+            return thunk
+
+    with pytest.raises(RuntimeError, match="device lost"):
+        run_sweep(tmp_path / "m.zarr", tiny_grid(), Failing(FakeConfig()), progress=False)
+
+
+def test_mjx_jax_sweep_of_three_batches_of_256_completes_on_the_cpu(tmp_path):
+    """Batches of 256 cracker-box cells used to deadlock jaxlib's batched Cholesky on the CPU."""
+    import jax
+    import mujoco
+
+    from taskpose_mjx.sim import boundary, objects
+    from taskpose_mjx.sim.scenes.grasp import build_model
+    from taskpose_mjx.sim.tasks import grasp, grasp_mjx, grasp_native
+
+    assert jax.default_backend() == "cpu"
+    cfg = grasp.default_config("cracker_box")
+    sim_cfg = dataclasses.replace(cfg.sim, backend="mjx", impl="jax", batch_size=256)
+    cfg = dataclasses.replace(cfg, sim=sim_cfg)
+    # tx ±1 cm, rx and ry ±15°, rz all round at 15°: 3 x 3 x 3 x 24 = 648 cells, three batches.
+    grid = ErrorGrid((0.01, 0.0, 0.0), 0.01, (np.pi / 12, np.pi / 12, np.pi), np.pi / 12)
+    obj = objects.load_object(cfg.object)
+    sim = grasp_mjx.make_simulator(cfg, obj)
+    m = build_model(obj, cfg.gripper, cfg.sim)
+    assert sim.slice_size <= boundary.lapack_inline_batch(m.nv) < 256  # the regime that hung
+    # The watchdog turns a deadlock into a failure here instead of a hung test run.
+    summary = run_sweep(tmp_path / "m.zarr", grid, sim, progress=False, collect_timeout_s=600)
+    amap = acceptance_map.open_acceptance(tmp_path / "m.zarr")
+    assert summary.computed == grid.size == 648 and amap.complete == 1.0
+    outcome = amap.outcome[...].ravel()
+    # The independent reference: native MuJoCo on 100 of the cells.
+    cells = np.random.default_rng(0).choice(grid.size, 100, replace=False)
+    params = grasp_native.native_params(cfg, m, obj.T_og)
+    native = grasp_native.run_cells(
+        m, mujoco.MjData(m), grasp_native.tool_poses(grid.errors(cells), params), params
+    )
+    print(
+        "native", np.bincount(native, minlength=5), "mjx", np.bincount(outcome[cells], minlength=5)
+    )
+    assert len(np.unique(native)) >= 2 and np.mean(outcome[cells] == native) >= 0.9
 
 
 def test_physics_draws_are_seeded_and_start_with_the_nominal_config():
