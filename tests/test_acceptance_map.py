@@ -93,6 +93,37 @@ def test_xarray_gives_a_labelled_dataset(store):
     assert ds.attrs["config_hash"] == acceptance_map.open_acceptance(store).attrs["config_hash"]
 
 
+def test_xarray_to_netcdf_round_trip_keeps_codes_axes_and_attributes(store, tmp_path):
+    pytest.importorskip("netCDF4")
+    amap = acceptance_map.open_acceptance(store)
+    xr.open_zarr(store).to_netcdf(tmp_path / "m.nc")
+    with xr.open_dataset(tmp_path / "m.nc") as ds:
+        np.testing.assert_array_equal(ds.outcome.values, amap.outcome[...])
+        np.testing.assert_allclose(ds.rz.values, amap.grid.axes[5])
+        # Nested values travel as JSON text and decode to what the store holds.
+        assert acceptance_map.decode_attrs(ds.attrs) == amap.attrs
+        assert json.loads(ds.attrs["grid"]) == amap.grid.to_attrs()
+        assert json.loads(ds.outcome.attrs["codes"])["2"] == "success"
+
+
+def test_a_schema_1_store_with_nested_attributes_still_reads(store, tmp_path):
+    import zarr
+
+    path = tmp_path / "old.zarr"
+    shutil.copytree(store, path)
+    new = acceptance_map.open_acceptance(path).attrs
+    group = zarr.open_group(path, mode="r+")
+    # What schema 1 wrote: the nested values themselves, no json_attrs.
+    for key in list(group.attrs):
+        del group.attrs[key]
+    group.attrs.update({**new, "schema_version": 1})
+    acceptance_map._consolidate(path)
+    old = acceptance_map.open_acceptance(path)
+    assert old.attrs == {**new, "schema_version": 1}
+    assert old.grid == tiny_grid()
+    np.testing.assert_array_equal(old.outcome[...], reference(tiny_grid()))
+
+
 def test_reopened_in_a_new_process_codes_attrs_and_score_match_memory(store):
     grid = tiny_grid()
     expected = reference(grid)  # the in-memory outcomes
@@ -196,7 +227,8 @@ def test_a_newer_schema_version_is_refused(store, tmp_path):
     shutil.copytree(store, path)
     amap = _resume(path)
     amap.update_attrs(schema_version=acceptance_map.SCHEMA_VERSION + 1)
-    with pytest.raises(acceptance_map.AcceptanceMapError, match="schema_version 2, newer"):
+    newer = acceptance_map.SCHEMA_VERSION + 1
+    with pytest.raises(acceptance_map.AcceptanceMapError, match=f"schema_version {newer}, newer"):
         _resume(path)
     with pytest.raises(acceptance_map.AcceptanceMapError, match="upgrade taskpose_mjx"):
         acceptance_map.open_acceptance(path)

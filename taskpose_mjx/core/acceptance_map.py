@@ -13,7 +13,11 @@ Layout (one group per task, object, gripper and grid):
 - `tx .. rz`: the axis values, so that `xarray.open_zarr(path)` gives a labelled dataset.
 - Group attributes: the grid, the Euler convention, the simulator's metadata (task, object, gripper,
   `T_ot`, sim), versions, the outcome-relevant config and its sha256 `config_hash`, `schema_version`,
-  and after a sweep its `summary`.
+  and after a sweep its `summary`. Since schema 2, every attribute that is not a string or a number
+  (a mapping, a list, a bool) is stored as its JSON text and named in the `json_attrs` attribute
+  (a comma-separated string), so that the store's attributes are netCDF attributes:
+  `xarray.open_zarr(path).to_netcdf(...)` works. `AcceptanceMap.attrs` decodes them; schema-1
+  stores, which hold them as nested JSON, read as before.
 
 Outcome codes: `taskpose_mjx.outcomes.Outcome` (0 not computed, 1 failure, 2 success, 3 unstable
 success, 4 invalid).
@@ -21,6 +25,7 @@ success, 4 invalid).
 
 import contextlib
 import dataclasses
+import json
 import math
 import os
 import shutil
@@ -42,7 +47,8 @@ from taskpose_mjx.core.grid import AXIS_NAMES, ErrorGrid
 from taskpose_mjx.core.store_config import config_diff, config_hash
 from taskpose_mjx.outcomes import SIMULATED, Outcome
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: nested attribute values as JSON text (`encode_attrs`)
+JSON_ATTRS = "json_attrs"
 EULER_CONVENTION = "scipy extrinsic xyz"
 
 
@@ -180,8 +186,8 @@ class AcceptanceMap:
 
     @property
     def attrs(self) -> dict:
-        """The group attributes, as a plain dict."""
-        return dict(self.group.attrs)
+        """The group attributes, as a plain dict (JSON-text values decoded, `decode_attrs`)."""
+        return decode_attrs(self.group.attrs)
 
     @property
     def chunks(self) -> tuple[int, ...]:
@@ -283,13 +289,47 @@ class AcceptanceMap:
 
     def update_attrs(self, **values: object) -> None:
         """Sets group attributes (JSON-safe values) and refreshes the consolidated metadata."""
-        self.group.attrs.update(values)
+        self.group.attrs.update(encode_attrs(values, self.group.attrs.get(JSON_ATTRS, "")))
         _consolidate(self.path)
 
     def code_counts(self) -> dict[str, int]:
         """How many cells hold each outcome code, by name."""
         counts = np.bincount(self.outcome[...].reshape(-1), minlength=len(Outcome))
         return {code.key: int(counts[code]) for code in Outcome}
+
+
+def encode_attrs(values: Mapping, encoded: str = "") -> dict:
+    """Attributes as netCDF accepts them: strings and numbers kept, anything else as JSON text.
+
+    Args:
+      values: JSON-safe attribute values.
+      encoded: the `json_attrs` value already stored (names encoded before), to extend.
+
+    Returns:
+      The attributes to store, with `json_attrs` naming every JSON-text one.
+    """
+    names = {n for n in encoded.split(",") if n}
+    out = {}
+    for key, value in values.items():
+        if isinstance(value, str) or (
+            isinstance(value, int | float) and not isinstance(value, bool)
+        ):
+            out[key] = value
+            names.discard(key)
+        else:
+            out[key] = json.dumps(value, allow_nan=False)
+            names.add(key)
+    out[JSON_ATTRS] = ",".join(sorted(names))
+    return out
+
+
+def decode_attrs(attrs: Mapping) -> dict:
+    """The attributes with the JSON-text values `json_attrs` names decoded (`encode_attrs`)."""
+    out = dict(attrs)
+    names = out.pop(JSON_ATTRS, "")
+    for key in (n for n in str(names).split(",") if n in out):
+        out[key] = json.loads(out[key])
+    return out
 
 
 def _slice_cells(slices: tuple[slice, ...]) -> int:
@@ -330,7 +370,7 @@ def _build(path: Path, grid: ErrorGrid, attrs: Mapping, success_rate: bool) -> N
         dtype="uint8",
         fill_value=0,
         dimension_names=AXIS_NAMES,
-        attributes={"codes": {str(int(code)): code.key for code in Outcome}},
+        attributes=encode_attrs({"codes": {str(int(code)): code.key for code in Outcome}}),
     )
     if success_rate:
         group.create_array(
@@ -359,7 +399,7 @@ def _build(path: Path, grid: ErrorGrid, attrs: Mapping, success_rate: bool) -> N
             attributes={"units": units},
         )  # fmt: skip
         coord[...] = values
-    group.attrs.update(dict(attrs))
+    group.attrs.update(encode_attrs(attrs))
 
 
 def create_or_resume(
@@ -457,7 +497,7 @@ def _open(path: Path, *, writable: bool) -> AcceptanceMap:
     if not path.exists():
         raise AcceptanceMapError(f"no acceptance map at {path}")
     group = _open_group(path, writable=writable)
-    attrs = dict(group.attrs)
+    attrs = decode_attrs(group.attrs)
     _check_schema(path, attrs)
     for name in ("outcome", "done"):
         if name not in group:
