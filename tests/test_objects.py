@@ -4,6 +4,7 @@ import dataclasses
 import hashlib
 import importlib.resources
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -443,3 +444,32 @@ def test_stand_in_rests_upright_in_native_mujoco(models, name):
     tilt = 2 * np.degrees(np.arccos(min(1.0, abs(data.qpos[3]))))
     assert tilt < 1.0
     assert model.body_mass[1] == pytest.approx(m.mass)
+
+
+def test_coacd_says_what_it_decomposes_and_where_it_caches_then_beats(
+    tmp_path, monkeypatch, capsys
+):
+    from taskpose_mjx.sim.objects import coacd as hull_cache
+
+    mesh = _l_prism(tmp_path / "l.obj")
+    cache = tmp_path / "cache"
+    real = hull_cache.decompose
+
+    def slow(*args):
+        time.sleep(0.35)  # long enough for a few beats at the interval below
+        return real(*args)
+
+    monkeypatch.setattr(hull_cache, "HEARTBEAT_S", 0.1)
+    monkeypatch.setattr(hull_cache, "decompose", slow)
+    obj = objects.load_object(_l_config(mesh), cache_dir=cache)
+    lines = capsys.readouterr().err.splitlines()
+    key = hull_cache.cache_key(obj.mesh_hash, _l_config(mesh))
+    first = lines[0]
+    assert first.startswith("taskpose_mjx: decomposing ") and str(mesh) in first
+    assert "threshold=" in first and "max_hulls=4" in first and "TASKPOSE_CACHE" in first
+    assert str(cache / f"{key}.npz") in first
+    beats = [line for line in lines if "CoACD still decomposing" in line]
+    assert len(beats) >= 2, lines
+    assert lines[-1].startswith(f"taskpose_mjx: CoACD: {len(obj.hulls)} hulls of ")
+    objects.load_object(_l_config(mesh), cache_dir=cache)  # cached: not a word
+    assert capsys.readouterr().err == ""

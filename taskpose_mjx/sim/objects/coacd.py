@@ -2,13 +2,20 @@
 
 A decomposition takes minutes; its hulls are cached as an npz keyed by the mesh bytes and every
 parameter that changes them (`cache_key`), in `$TASKPOSE_CACHE` or `~/.cache/taskpose_mjx/coacd`.
+Before decomposing, one line on stderr names the object, the parameters and the cache file, and a
+heartbeat line follows every `HEARTBEAT_S` seconds until CoACD returns (it releases the GIL).
 """
 
+import contextlib
 import dataclasses
 import hashlib
 import json
 import os
+import sys
 import tempfile
+import threading
+import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -21,6 +28,30 @@ if TYPE_CHECKING:
 
 # Bump when the hull pipeline changes, so that stale caches are not reused.
 CACHE_VERSION = 2
+HEARTBEAT_S = 30.0
+
+
+def _log(message: str) -> None:
+    print(f"taskpose_mjx: {message}", file=sys.stderr, flush=True)
+
+
+@contextlib.contextmanager
+def _heartbeat(label: str, every: float) -> Iterator[None]:
+    """Prints a line every `every` seconds while the body runs."""
+    stop = threading.Event()
+    start = time.monotonic()
+
+    def beat() -> None:
+        while not stop.wait(every):
+            _log(f"CoACD still decomposing {label} ({time.monotonic() - start:.0f} s)")
+
+    thread = threading.Thread(target=beat, name="taskpose-coacd-heartbeat", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
 
 
 def default_cache_dir() -> Path:
@@ -67,7 +98,18 @@ def cached_hulls(
                 return np.split(z["vertices"], z["offsets"][1:-1])
         except (OSError, KeyError, ValueError):
             pass  # a corrupt or foreign file: decompose again and overwrite it
-    hulls = decompose(vertices, faces, cfg.coacd)
+    label = f"{cfg.name} ({cfg.mesh})" if cfg.mesh else cfg.name
+    c = cfg.coacd
+    _log(
+        f"decomposing {label}, {len(faces)} faces, with CoACD (threshold={c.threshold}, "
+        f"max_hulls={c.max_hulls}, resolution={c.resolution}, mcts_iterations="
+        f"{c.mcts_iterations}, seed={c.seed}); minutes, once per mesh: the hulls are cached in "
+        f"{path} (folder: $TASKPOSE_CACHE, default ~/.cache/taskpose_mjx/coacd)"
+    )
+    start = time.monotonic()
+    with _heartbeat(label, HEARTBEAT_S):
+        hulls = decompose(vertices, faces, cfg.coacd)
+    _log(f"CoACD: {len(hulls)} hulls of {label} in {time.monotonic() - start:.0f} s")
     offsets = np.cumsum([0] + [len(h) for h in hulls])
     folder.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=path.stem, suffix=".tmp.npz")
