@@ -81,3 +81,41 @@ def test_rotation_set_crossed_with_translations(rng):
 def test_bad_input(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+NAN_POSE = np.eye(4)
+NAN_POSE[0, 3] = np.nan
+
+
+@pytest.mark.parametrize(
+    ("call", "match"),
+    [
+        (lambda: distributions.from_particles(NAN_POSE[None]), "samples must be finite"),
+        (lambda: distributions.from_particles(np.eye(4)[None], [np.inf]), "weights"),
+        (
+            lambda: distributions.from_positions_quaternions([[np.nan, 0, 0]], [[1, 0, 0, 0]]),
+            r"positions must be finite: found nan at index \(0, 0\)",
+        ),
+        (
+            lambda: distributions.from_positions_quaternions([[0, 0, 0]], [[np.nan, 0, 0, 0]]),
+            "quaternions must be finite",
+        ),
+        (
+            lambda: distributions.from_rotation_set(
+                np.full((1, 3, 3), np.nan), [1.0], np.zeros((1, 3))
+            ),
+            "rotations must be finite",
+        ),
+        (
+            lambda: distributions.from_rotation_set([[1.0, 0, 0, 0]], [1.0], [[0.0, np.inf, 0.0]]),
+            "translations must be finite",
+        ),
+        (
+            lambda: distributions.from_rotation_set([[1.0, 0, 0, 0]], [np.nan], np.zeros((1, 3))),
+            "rotation_probs",
+        ),
+    ],
+)
+def test_every_adapter_refuses_non_finite_input_naming_it(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()

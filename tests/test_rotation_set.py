@@ -244,3 +244,56 @@ def test_bad_input_raises_naming_the_argument(name, kwargs):
     args.update(kwargs)
     with pytest.raises(ValueError, match=name):
         success_probability_rotation_set(**args)
+
+
+@pytest.mark.parametrize(
+    ("name", "kwargs"),
+    [
+        ("acceptance", {"acceptance": np.full(GRID.shape, 1.5)}),
+        ("estimate", {"estimate": 2 * np.eye(4)}),
+        ("rotations", {"rotations": bad_rotations()}),
+        ("rotations", {"rotations": np.full((2, 3, 3), np.nan)}),
+        ("rotations", {"rotations": np.stack([np.eye(3), np.diag([1.0, 1.0, -1.0])])}),
+        ("rotation_probs", {"rotation_probs": -np.ones(2)}),
+        ("rotation_probs", {"rotation_probs": np.zeros(2)}),
+        ("rotation_probs", {"rotation_probs": np.array([[1.0, 0.0], [0.0, 0.0]])}),
+        ("rotation_probs", {"rotation_probs": np.array([np.inf, 1.0])}),
+        ("translations", {"translations": np.full((2, 3), np.nan)}),
+        ("translation_weights", {"translation_weights": np.zeros(2)}),
+        ("translation_weights", {"translation_weights": np.array([1.0, -1.0])}),
+        ("p_thres", {"p_thres": 1.0}),
+    ],
+)
+def test_checkify_catches_under_jit_what_the_eager_checks_catch(name, kwargs):
+    from jax.experimental import checkify
+
+    args = {
+        "acceptance": np.full(GRID.shape, 0.5),
+        "estimate": np.eye(4),
+        "rotations": np.tile(np.eye(3), (2, 1, 1)),
+        "rotation_probs": np.ones(2),
+        "translations": np.zeros((2, 3)),
+        "translation_weights": np.ones(2),
+        "p_thres": 0.0,
+    }
+    args.update(kwargs)
+    args = {k: np.asarray(v, np.float32) for k, v in args.items()}
+
+    def score(acceptance, estimate, rotations, rotation_probs, translations, tw, p_thres):
+        return success_probability_rotation_set(
+            acceptance, GRID, estimate, rotations, rotation_probs, translations, tw, p_thres,
+            checked=True,
+        )  # fmt: skip
+
+    err, _ = checkify.checkify(jax.jit(score))(*args.values())
+    assert err.get() is not None and err.get().startswith(name), err.get()
+    eager = dict(args, p_thres=float(args["p_thres"]))
+    with pytest.raises(ValueError, match=name):
+        success_probability_rotation_set(eager.pop("acceptance"), GRID, *eager.values())
+    if name == "rotation_probs":  # valid input passes and scores as the eager call does
+        good = dict(args, rotation_probs=np.ones(2, np.float32))
+        err, p = checkify.checkify(jax.jit(score))(*good.values())
+        assert err.get() is None
+        good["p_thres"] = 0.0
+        want = success_probability_rotation_set(good.pop("acceptance"), GRID, *good.values())
+        assert float(p) == pytest.approx(float(want))

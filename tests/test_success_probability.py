@@ -274,3 +274,88 @@ def test_bad_input_raises_naming_the_argument(name, kwargs):
     args.update(kwargs)
     with pytest.raises(ValueError, match=name):
         success_probability(**args)
+
+
+def reflection():
+    s = error_samples([[0.0] * 6])
+    s[0, :3, 0] *= -1  # orthonormal, determinant -1
+    return s
+
+
+def test_a_reflection_is_refused_as_a_reflection():
+    with pytest.raises(ValueError, match="samples must hold rotations, not reflections"):
+        success_probability(np.ones(GRID.shape, bool), GRID, np.eye(4), reflection())
+
+
+# Every value (not shape) case of the eager checks, and a reflection.
+VALUE_CASES = [
+    ("acceptance", {"acceptance": np.full(GRID.shape, 1.5)}),
+    ("acceptance", {"acceptance": np.full(GRID.shape, np.nan)}),
+    ("estimate", {"estimate": np.full((4, 4), np.nan)}),
+    ("estimate", {"estimate": 2 * np.eye(4)}),
+    ("samples", {"samples": bad_rotation()}),
+    ("samples", {"samples": np.full((1, 4, 4), np.inf)}),
+    ("samples", {"samples": reflection()}),
+    ("weights", {"weights": -np.ones(1)}),
+    ("weights", {"weights": np.zeros(1)}),
+    ("weights", {"weights": np.array([np.nan])}),
+    ("p_thres", {"p_thres": -0.1}),
+    ("p_thres", {"p_thres": 1.0}),
+]
+
+
+def _checked_jit():
+    from jax.experimental import checkify
+
+    def score(acceptance, estimate, samples, weights, p_thres):
+        return success_probability(
+            acceptance, GRID, estimate, samples, weights, p_thres, checked=True
+        )
+
+    return checkify.checkify(jax.jit(score))
+
+
+def _valid_args():
+    return {
+        "acceptance": np.ones(GRID.shape, np.float32) * 0.5,
+        "estimate": np.eye(4, dtype=np.float32),
+        "samples": error_samples([[0.0] * 6, [0.01, 0, 0, 0, 0, 0]]).astype(np.float32),
+        "weights": np.array([1.0, 3.0], np.float32),
+        "p_thres": np.float32(0.0),
+    }
+
+
+@pytest.mark.parametrize(("name", "kwargs"), VALUE_CASES)
+def test_checkify_catches_under_jit_what_the_eager_checks_catch(name, kwargs):
+    args = _valid_args()
+    args.update({k: np.asarray(v, np.float32) for k, v in kwargs.items()})
+    if len(args["samples"]) != len(args["weights"]):
+        args["samples"] = args["samples"][: len(args["weights"])]
+        args["weights"] = args["weights"][: len(args["samples"])]
+    err, _ = _checked_jit()(**args)
+    assert err.get() is not None and err.get().startswith(name), err.get()
+    with pytest.raises(ValueError, match=name):  # the eager call refuses the same input
+        success_probability(
+            args["acceptance"], GRID, args["estimate"], args["samples"], args["weights"],
+            float(args["p_thres"]),
+        )  # fmt: skip
+
+
+def test_checkify_zero_weights_under_jit_instead_of_nan():
+    args = {**_valid_args(), "weights": np.zeros(2, np.float32)}
+    plain = jax.jit(lambda a, e, s, w: success_probability(a, GRID, e, s, w))
+    assert np.isnan(plain(*list(args.values())[:4]))  # unchecked under jit: NaN, silently
+    err, p = _checked_jit()(**args)
+    assert err.get().startswith("weights must have a positive sum")
+    with pytest.raises(Exception, match="weights must have a positive sum"):
+        err.throw()
+
+
+def test_checked_valid_input_passes_and_gives_the_eager_value():
+    args = _valid_args()
+    err, p = _checked_jit()(**args)
+    assert err.get() is None
+    eager = success_probability(
+        args["acceptance"], GRID, args["estimate"], args["samples"], args["weights"]
+    )
+    assert float(p) == pytest.approx(float(eager)) and 0.0 < float(eager)

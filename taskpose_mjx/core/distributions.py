@@ -1,6 +1,7 @@
 """Adapters from common pose-distribution formats to the scorer's `(samples, weights)` pair.
 
-Every adapter returns `samples (N, 4, 4)` float32 poses and `weights (N,)` float32 summing to one.
+Every adapter returns `samples (N, 4, 4)` float32 poses and `weights (N,)` float32 summing to one,
+and refuses NaN or infinite values in any input, naming the argument.
 """
 
 import numpy as np
@@ -12,11 +13,13 @@ def from_particles(samples: ArrayLike, weights: ArrayLike | None = None):
     """Weighted (N, 4, 4) pose particles, weights uniform when None.
 
     Raises:
-      ValueError: if the shapes disagree or the weights are negative or sum to zero.
+      ValueError: if the shapes disagree, a value is not finite, or the weights are negative or
+        sum to zero.
     """
     s = np.asarray(samples, dtype=np.float32)
     if s.ndim != 3 or s.shape[1:] != (4, 4) or len(s) == 0:
         raise ValueError(f"samples must have shape (N, 4, 4) with N >= 1, got {s.shape}")
+    _check_finite("samples", s)
     return s, _normalize("weights", weights, len(s))
 
 
@@ -26,7 +29,8 @@ def from_positions_quaternions(
     """Particles given as positions (N, 3) and unit quaternions (N, 4) in `(w, x, y, z)` order.
 
     Raises:
-      ValueError: if the shapes disagree, a quaternion is far from unit norm, or bad weights.
+      ValueError: if the shapes disagree, a value is not finite, a quaternion is far from unit
+        norm, or bad weights.
     """
     p = np.asarray(positions, dtype=np.float64)
     q = np.asarray(quaternions, dtype=np.float64)
@@ -34,6 +38,8 @@ def from_positions_quaternions(
         raise ValueError(f"positions must have shape (N, 3) with N >= 1, got {p.shape}")
     if q.shape != (len(p), 4):
         raise ValueError(f"quaternions must have shape ({len(p)}, 4) in wxyz order, got {q.shape}")
+    _check_finite("positions", p)
+    _check_finite("quaternions", q)
     norm = np.linalg.norm(q, axis=1)
     if not np.all(np.abs(norm - 1.0) < 1e-3):
         raise ValueError("quaternions must have unit norm (wxyz); normalise them first")
@@ -69,9 +75,11 @@ def from_rotation_set(
       `(samples, weights)` with `N = T * R` samples, translation-major.
 
     Raises:
-      ValueError: on shape mismatches or negative / zero-sum probabilities.
+      ValueError: on shape mismatches, values that are not finite, or negative / zero-sum
+        probabilities.
     """
     r = np.asarray(rotations, dtype=np.float64)
+    _check_finite("rotations", r)
     if r.ndim == 2 and r.shape[1] == 4:
         r = Rotation.from_quat(r[:, [1, 2, 3, 0]]).as_matrix()
     if r.ndim != 3 or r.shape[1:] != (3, 3) or len(r) == 0:
@@ -79,6 +87,7 @@ def from_rotation_set(
     t = np.asarray(translations, dtype=np.float64)
     if t.ndim != 2 or t.shape[1] != 3 or len(t) == 0:
         raise ValueError(f"translations must have shape (T, 3) with T >= 1, got {t.shape}")
+    _check_finite("translations", t)
     p = np.asarray(rotation_probs, dtype=np.float64)
     if p.shape == (len(r),):
         p = np.broadcast_to(p, (len(t), len(r)))
@@ -91,6 +100,12 @@ def from_rotation_set(
     weights = (w_t[:, None] * rows).reshape(-1)
     samples = _poses(np.tile(r, (len(t), 1, 1)), np.repeat(t, len(r), axis=0))
     return samples, (weights / weights.sum()).astype(np.float32)
+
+
+def _check_finite(name: str, a: np.ndarray) -> None:
+    if not np.all(np.isfinite(a)):
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
+        raise ValueError(f"{name} must be finite: found {a[bad]} at index {bad}")
 
 
 def _poses(rot: np.ndarray, pos: np.ndarray) -> np.ndarray:

@@ -28,7 +28,7 @@ import jax.numpy as jp
 import numpy as np
 from jax.typing import ArrayLike
 
-from taskpose_mjx.core import se3
+from taskpose_mjx.core import checks, se3
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.core.success_probability import (
     check_acceptance,
@@ -51,6 +51,8 @@ def success_probability_rotation_set(
     translations: ArrayLike,
     translation_weights: ArrayLike | None = None,
     p_thres: float | ArrayLike = 0.0,
+    *,
+    checked: bool = False,
 ) -> jax.Array:
     """Success probability of a rotation set crossed with translation samples, without the product.
 
@@ -58,7 +60,8 @@ def success_probability_rotation_set(
     weights `w_i * p(j | i)` (what `distributions.from_rotation_set` builds), at O(T + R) pose
     arithmetic. Pure and jit-compatible with `grid` static; `jax.vmap` over estimates works.
     Called with concrete arrays it validates its inputs first; under a trace only shapes are
-    checked.
+    checked, unless `checked`: then the same value checks are staged with
+    `jax.experimental.checkify` (see `core/checks.py`).
 
     Args:
       acceptance: array of `grid.shape`, bool or float in [0, 1]: `1_acc(ε_n)` (or a success rate).
@@ -71,6 +74,8 @@ def success_probability_rotation_set(
       translation_weights: (T,) non-negative weights with a positive sum, normalised here;
         uniform when None.
       p_thres: cells of the estimated error space with probability at most this are dropped.
+      checked: under a trace, stage the value checks as `checkify.check`s (the call must then
+        run inside `checkify.checkify`); eager calls are always checked.
 
     Returns:
       A scalar float array in [0, 1].
@@ -86,6 +91,8 @@ def success_probability_rotation_set(
     _check_shapes(grid, *args)
     if not any(isinstance(a, jax.core.Tracer) for a in (*args, p_thres)):
         _check_values(*args, p_thres)
+    elif checked:
+        _stage_checks(*args, p_thres)
     cut = isinstance(p_thres, jax.core.Tracer) or float(np.asarray(p_thres)) > 0.0
     return _kernel(jp.asarray(acceptance), grid, *args[1:], p_thres, cut)
 
@@ -197,6 +204,17 @@ def _check_shapes(grid, acceptance, estimate, rotations, probs, translations, t_
             f"translation_weights must have shape ({t[0]},) to match translations, "
             f"got {jp.shape(t_weights)}"
         )
+
+
+def _stage_checks(acceptance, estimate, rotations, probs, translations, t_weights, p_thres) -> None:
+    checks.acceptance(jp.asarray(acceptance))
+    checks.poses("estimate", jp.asarray(estimate)[None])
+    checks.rotations("rotations", jp.asarray(rotations))
+    checks.weights("rotation_probs", jp.asarray(probs), axis=-1)
+    checks.finite("translations", jp.asarray(translations))
+    if t_weights is not None:
+        checks.weights("translation_weights", jp.asarray(t_weights))
+    checks.p_thres(jp.asarray(p_thres))
 
 
 def _check_values(acceptance, estimate, rotations, probs, translations, t_weights, p_thres) -> None:

@@ -24,11 +24,15 @@ def success_probability(
     samples: ArrayLike,
     weights: ArrayLike | None = None,
     p_thres: float | ArrayLike = 0.0,
+    *,
+    checked: bool = False,
 ) -> jax.Array:
     """Probability that the task succeeds given a pose estimate and a pose distribution.
 
     Pure and jit-compatible with `grid` static; `jax.vmap` over estimates or sample sets works.
-    Called with concrete arrays it validates its inputs first; under a trace only shapes are checked.
+    Called with concrete arrays it validates its inputs first; under a trace only shapes are checked,
+    unless `checked`: then the same value checks are staged with `jax.experimental.checkify`, for a
+    caller that wraps its pipeline in `checkify.checkify` (see `core/checks.py`).
 
     Args:
       acceptance: array of `grid.shape`, bool or float in [0, 1]: `1_acc(ε_n)` (or a success rate).
@@ -37,14 +41,17 @@ def success_probability(
       samples: (N, 4, 4) samples of the pose distribution, possible true poses.
       weights: (N,) non-negative weights with a positive sum, normalised here; uniform when None.
       p_thres: cells of the estimated error space with probability at most this are dropped.
+      checked: under a trace, stage the value checks as `checkify.check`s (the call must then
+        run inside `checkify.checkify`); eager calls are always checked.
 
     Returns:
       A scalar float array in [0, 1].
 
     Raises:
       ValueError: naming the argument, on a wrong shape, or (eagerly) non-finite values, rotations
-        that are not orthonormal within 1e-4, negative weights or a zero weight sum, or acceptance
-        values outside [0, 1].
+        that are not orthonormal within 1e-4 or are reflections, negative weights or a zero weight
+        sum, or acceptance values outside [0, 1]. Under `checkify.checkify` with `checked`, the
+        same conditions come back as its error value.
     """
     if not isinstance(grid, ErrorGrid):
         raise ValueError(f"grid must be an ErrorGrid, got {type(grid).__name__}")
@@ -52,6 +59,8 @@ def success_probability(
     args = (acceptance, estimate, samples, weights, p_thres)
     if not any(isinstance(a, jax.core.Tracer) for a in args):
         _check_values(*args)
+    elif checked:
+        _stage_checks(*args)
     # Without a cut, a gather of the acceptance at each sample's cell replaces the histogram.
     cut = isinstance(p_thres, jax.core.Tracer) or float(np.asarray(p_thres)) > 0.0
     return _kernel(jp.asarray(acceptance), grid, estimate, samples, weights, p_thres, cut)
@@ -94,6 +103,17 @@ def _check_shapes(acceptance, grid, estimate, samples, weights) -> None:
         raise ValueError(
             f"weights must have shape ({s[0]},) to match samples, got {jp.shape(weights)}"
         )
+
+
+def _stage_checks(acceptance, estimate, samples, weights, p_thres) -> None:
+    from taskpose_mjx.core import checks  # it imports this module's tolerance
+
+    checks.acceptance(jp.asarray(acceptance))
+    checks.poses("estimate", jp.asarray(estimate)[None])
+    checks.poses("samples", jp.asarray(samples))
+    if weights is not None:
+        checks.weights("weights", jp.asarray(weights))
+    checks.p_thres(jp.asarray(p_thres))
 
 
 def _check_values(acceptance, estimate, samples, weights, p_thres) -> None:
@@ -158,10 +178,17 @@ def check_rotations(name: str, r: np.ndarray) -> None:
         for j in range(i, 3):
             g = np.einsum("nk,nk->n", c[i], c[j])
             np.maximum(error, np.abs(g - 1.0) if i == j else np.abs(g), out=error)
-    det = np.einsum("nk,nk->n", c[0], np.cross(c[1], c[2]))
-    bad = np.flatnonzero((error > ROTATION_TOLERANCE) | (det <= 0))
+    bad = np.flatnonzero(error > ROTATION_TOLERANCE)
     if bad.size:
         raise ValueError(
             f"{name} must have orthonormal rotations (tolerance {ROTATION_TOLERANCE}); "
             f"{bad.size} are not, first at index {bad[0]} (error {error[bad[0]]:.2e})"
+        )
+    # Orthonormal with determinant -1: a mirror image, which no rigid motion gives.
+    det = np.einsum("nk,nk->n", c[0], np.cross(c[1], c[2]))
+    mirrored = np.flatnonzero(det <= 0)
+    if mirrored.size:
+        raise ValueError(
+            f"{name} must hold rotations, not reflections: {mirrored.size} have determinant "
+            f"-1 (a mirror image, e.g. a flipped axis), first at index {mirrored[0]}"
         )
