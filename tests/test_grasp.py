@@ -52,9 +52,11 @@ def test_yaml_defaults_equal_python_defaults():
         "task": _yaml("task", "grasp"),
         "object": _yaml("object", "cracker_box"),
         "gripper": _yaml("gripper", "2f85"),
-        "sim": _yaml("sim", "mjx"),
+        "sim": _yaml("sim", "auto"),
     }
     assert grasp.config_from_dict(d) == grasp.default_config("cracker_box")
+    mjx = grasp.config_from_dict({**d, "sim": _yaml("sim", "mjx")})
+    assert (mjx.sim.backend, mjx.sim.batch_size) == ("mjx", 0)
     native = grasp.config_from_dict({**d, "sim": _yaml("sim", "native")})
     assert native.sim.backend == "native"
 

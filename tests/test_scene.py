@@ -148,17 +148,19 @@ def test_auto_impl_is_resolved_where_the_simulator_is_made(tmp_path, monkeypatch
     import jax
 
     from taskpose_mjx.core import acceptance_map
+    from taskpose_mjx.sim import backends
     from taskpose_mjx.sim.sweep import outcome_config
-    from taskpose_mjx.sim.tasks import grasp, grasp_mjx
+    from taskpose_mjx.sim.tasks import grasp
 
     assert SimConfig(impl="auto").impl == "auto"
-    auto = grasp.default_config("cracker_box")
-    assert auto.sim.backend == "mjx" and auto.sim.impl == "auto"
+    default = grasp.default_config("cracker_box")
+    assert default.sim.backend == "auto" and default.sim.impl == "auto"
+    auto = dataclasses.replace(default, sim=dataclasses.replace(default.sim, backend="mjx"))
 
     def with_impl(impl):
         return dataclasses.replace(auto, sim=dataclasses.replace(auto.sim, impl=impl))
 
-    here = "jax" if jax.default_backend() != "gpu" else grasp_mjx.resolve_impl("auto")
+    here = "jax" if jax.default_backend() != "gpu" else backends.resolve("mjx", "auto")[1]
     assert grasp.resolve_config(auto) == with_impl(here)
     sim = grasp.make_simulator(
         dataclasses.replace(auto, sim=dataclasses.replace(auto.sim, batch_size=2))
@@ -173,7 +175,7 @@ def test_auto_impl_is_resolved_where_the_simulator_is_made(tmp_path, monkeypatch
     acceptance_map.create_or_resume(store, grid, jax_config, {})
     assert acceptance_map.check_resumable(store, outcome_config(grid, grasp.resolve_config(auto)))
     # On a machine where auto picks warp, the same config is refused by the jax store.
-    monkeypatch.setattr(grasp_mjx, "resolve_impl", lambda impl: "warp")
+    monkeypatch.setattr(backends, "resolve", lambda backend, impl: ("mjx", "warp"))
     warp_config = outcome_config(grid, grasp.resolve_config(auto))
     assert warp_config["task"]["sim"]["impl"] == "warp"
     with pytest.raises(acceptance_map.AcceptanceMapError, match=r"sim\.impl: \"jax\" -> \"warp\""):

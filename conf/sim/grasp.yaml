@@ -1,3 +1,3 @@
-# The grasp task's default simulation (task=grasp selects it): MJX, impl auto (conf/sim/mjx.yaml).
+# The grasp task's default simulation (task=grasp selects it): sim=auto (conf/sim/auto.yaml).
 defaults:
-  - mjx
+  - auto

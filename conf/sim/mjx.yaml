@@ -1,8 +1,8 @@
-# MJX: jax.jit(jax.vmap(rollout)) over fixed batches. impl: auto (warp on an NVIDIA GPU when
+# MJX (sim=mjx): jax.jit(jax.vmap(rollout)) over fixed batches. impl: auto (warp on an NVIDIA GPU when
 # mujoco_warp imports, else jax), jax, or warp.
 backend: mjx
 impl: auto
-batch_size: 1024
+batch_size: 0  # 0: from the GPU's free memory (256 on the CPU)
 workers: 0
 timestep: 0.004
 iterations: 8

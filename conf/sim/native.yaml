@@ -2,7 +2,7 @@
 # physics and the fast path without a GPU. impl is unused here.
 backend: native
 impl: auto
-batch_size: 256
+batch_size: 0  # 0: 32 cells per worker
 workers: 0
 timestep: 0.004
 iterations: 8

@@ -22,6 +22,7 @@ import functools
 import math
 import multiprocessing
 import os
+import signal
 from collections.abc import Callable
 from typing import Any, Protocol
 
@@ -69,11 +70,14 @@ class Simulator(Protocol):
         steps_per_cell: physics steps (or solver iterations) one cell costs, for env-steps/s.
         config: the task config simulated, every run-time choice resolved (e.g. the MJX
             implementation); the store's config hash covers it.
+        device: what it runs on, in words (e.g. "NVIDIA H100 80GB HBM3 (70.1 GiB free)",
+            "16 CPU workers"), for the sweep's start line.
     """
 
     batch_size: int
     steps_per_cell: int
     config: Any
+    device: str
 
     def dispatch(self, errors: np.ndarray) -> Thunk:
         """Starts simulating (batch_size, 6) float errors; the thunk blocks and gives uint8 codes."""
@@ -180,6 +184,7 @@ class VmapSimulator(_Batches):
     ):
         super().__init__(batch_size, steps_per_cell, config, metadata)
         self._model = model
+        self.device = _device_name()
         self.slices, self.slice_size = slices(self.batch_size, slice_limit)
         self._cells = _batched(cell, self.slices, self.slice_size, self.batch_size)
 
@@ -190,6 +195,19 @@ class VmapSimulator(_Batches):
         errors = check_batch(errors, self.batch_size)
         codes = self._cells(self._model, jp.asarray(errors, jp.float32))
         return lambda: np.asarray(codes, np.uint8)
+
+
+def _device_name() -> str:
+    import jax
+
+    device = jax.devices()[0]
+    if device.platform == "cpu":
+        return f"the CPU ({os.cpu_count()} cores)"
+    stats = device.memory_stats() or {}
+    if "bytes_limit" in stats:
+        free = (stats["bytes_limit"] - stats.get("bytes_in_use", 0)) / 2**30
+        return f"{device.device_kind} ({free:.1f} GiB free)"
+    return device.device_kind
 
 
 @functools.cache
@@ -219,6 +237,9 @@ _WORKER_STATE: Any = None  # what `init` built in this pool process
 
 def _start_worker(init: Callable[..., Any], args: tuple) -> None:
     global _WORKER_STATE
+    # Ctrl-C reaches the whole process group; the parent handles it (saves, reports, closes the
+    # pool), a worker dying of it would only add a traceback per worker.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _WORKER_STATE = init(*args)
 
 
@@ -259,6 +280,7 @@ class PoolSimulator(_Batches):
     ):
         super().__init__(batch_size, steps_per_cell, config, metadata)
         self.workers = int(workers) or os.cpu_count() or 1
+        self.device = f"{self.workers} CPU workers ({os.cpu_count()} cores)"
         self._run = run
         self._prepare = prepare if prepare is not None else (lambda errors: (errors,))
         # spawn, not fork: the parent may have JAX's threads running.
@@ -286,4 +308,4 @@ class PoolSimulator(_Batches):
         return self._pool.submit(fn, *args)
 
     def close(self) -> None:
-        self._pool.shutdown()
+        self._pool.shutdown(cancel_futures=True)

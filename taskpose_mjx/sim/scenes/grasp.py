@@ -26,7 +26,7 @@ _INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
     "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
 }
-_BACKENDS = ("mjx", "native")
+_BACKENDS = ("auto", "mjx", "native")
 _IMPLS = ("auto", "jax", "warp")
 
 
@@ -75,10 +75,13 @@ class SimConfig:
     """Physics options and how to run them.
 
     Attributes:
-        backend: `mjx` (vmapped JAX) or `native` (MuJoCo C over a process pool).
-        impl: MJX implementation: `auto` (warp on an NVIDIA GPU when mujoco_warp imports, else jax,
-            decided where the simulator is made: `grasp.resolve_config`), `jax` or `warp`.
-        batch_size: errors per device call (MJX) or per pool dispatch (native).
+        backend: `auto` (MJX warp on an NVIDIA GPU with MuJoCo Warp, else native; MJX whenever
+            `impl` names jax or warp), `mjx` (vmapped JAX) or `native` (MuJoCo C over a process
+            pool); decided where the simulator is made (`grasp.resolve_config`, `backends.py`).
+        impl: MJX implementation: `auto` (warp on an NVIDIA GPU when mujoco_warp imports, else jax),
+            `jax` or `warp`.
+        batch_size: errors per device call (MJX) or per pool dispatch (native); 0 lets the
+            simulator choose (from the GPU's free memory, or the pool size).
         workers: native process pool size; 0 means one per CPU core.
         timestep: physics step (s).
         iterations: constraint solver iterations.
@@ -98,9 +101,9 @@ class SimConfig:
         njmax: constraint rows per environment allocated for impl=warp.
     """
 
-    backend: str = "mjx"
+    backend: str = "auto"
     impl: str = "auto"
-    batch_size: int = 1024
+    batch_size: int = 0
     workers: int = 0
     timestep: float = 0.004
     iterations: int = 8
@@ -130,11 +133,14 @@ class SimConfig:
         for field in ("timestep", "table_friction", "contact_timeconst", "impratio"):
             if not getattr(self, field) > 0:
                 raise ValueError(f"sim.{field} must be positive, got {getattr(self, field)}")
-        for field in ("batch_size", "iterations", "ls_iterations", "naconmax", "njmax"):
+        for field in ("iterations", "ls_iterations", "naconmax", "njmax"):
             if int(getattr(self, field)) < 1:
                 raise ValueError(f"sim.{field} must be at least 1, got {getattr(self, field)}")
-        if self.workers < 0:
-            raise ValueError(f"sim.workers must be >= 0, got {self.workers}")
+        for field in ("batch_size", "workers"):
+            if int(getattr(self, field)) < 0:
+                raise ValueError(
+                    f"sim.{field} must be >= 0 (0: automatic), got {getattr(self, field)}"
+                )
         if self.contact_timeconst < 2 * self.timestep:
             # MuJoCo silently raises a solref time constant below two steps to two steps.
             raise ValueError("sim.contact_timeconst must be at least twice sim.timestep")

@@ -110,11 +110,15 @@ def task_of(cfg: Any) -> Task:
     return task
 
 
+SMALL_RUN = 1024  # errors that `simulate` runs as one batch when the batch size is automatic
+
+
 def simulate(cfg: Any, errors: np.ndarray) -> np.ndarray:
     """Outcome codes (n,) uint8 of errors (n, 6), simulated by the config's task.
 
     Makes the task's simulator with batches of at most `cfg.sim.batch_size` (fewer when there are
-    fewer errors), runs the errors through it and closes it.
+    fewer errors; an automatic batch size, 0, stays automatic above `SMALL_RUN` errors), runs the
+    errors through it and closes it.
 
     Raises:
         ValueError: if `errors` is not (n, 6) with n > 0, or the config's task is unknown.
@@ -124,7 +128,9 @@ def simulate(cfg: Any, errors: np.ndarray) -> np.ndarray:
     errors = np.asarray(errors, np.float64)
     if errors.ndim != 2 or errors.shape[1] != 6 or len(errors) == 0:
         raise ValueError(f"errors must have shape (n, 6) with n > 0, got {errors.shape}")
-    batch = min(len(errors), cfg.sim.batch_size)
+    batch = min(len(errors), cfg.sim.batch_size or len(errors))
+    if not cfg.sim.batch_size and len(errors) > SMALL_RUN:
+        batch = 0
     cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, batch_size=batch))
     simulator = task_of(cfg).make_simulator(cfg)
     try:

@@ -24,7 +24,7 @@ import numpy as np
 
 from taskpose_mjx.config import check_task_sections, from_dict
 from taskpose_mjx.outcomes import Outcome
-from taskpose_mjx.sim import grippers, objects, tasks
+from taskpose_mjx.sim import backends, grippers, objects, tasks
 from taskpose_mjx.sim.scenes.grasp import (
     GripperConfig,
     SceneIndex,
@@ -331,16 +331,16 @@ def metadata(cfg: GraspConfig, obj: objects.ObjectModel) -> dict:
 
 
 def resolve_config(cfg: GraspConfig) -> GraspConfig:
-    """The config with its MJX implementation decided: `auto` becomes `warp` or `jax`.
+    """The config with its backend decided (`backends.resolve`): `auto` becomes MJX warp or
+    native MuJoCo, MJX's impl `auto` becomes `warp` or `jax`.
 
-    This is what a simulator runs and what a store's hash covers, so that warp and jax (which do
-    not agree on every cell) never resume each other's maps. Native configs are unchanged.
+    This is what a simulator runs and what a store's hash covers, so that warp, jax and native
+    (which do not agree on every cell) never resume each other's maps.
     """
-    if cfg.sim.backend != "mjx" or cfg.sim.impl != "auto":
+    backend, impl = backends.resolve(cfg.sim.backend, cfg.sim.impl)
+    if (backend, impl) == (cfg.sim.backend, cfg.sim.impl):
         return cfg
-    from taskpose_mjx.sim.tasks.grasp_mjx import resolve_impl
-
-    return dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, impl=resolve_impl("auto")))
+    return dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, backend=backend, impl=impl))
 
 
 def make_simulator(cfg: GraspConfig, obj: objects.ObjectModel | None = None):

@@ -5,34 +5,22 @@ batch boundary (`boundary.VmapSimulator`, `jax.jit(jax.vmap(...))`). The schedul
 definition and the classification are the task's (`grasp.py`), shared with native MuJoCo.
 """
 
+import dataclasses
+
 import jax
 import jax.numpy as jp
 from jax.typing import ArrayLike
-from mujoco import mjx
 
 from taskpose_mjx.core import se3
-from taskpose_mjx.sim import boundary, objects
+from taskpose_mjx.sim import backends, boundary, objects, quiet
 from taskpose_mjx.sim.scenes.grasp import build_model
 from taskpose_mjx.sim.tasks import grasp
 from taskpose_mjx.sim.tasks.grasp import GraspConfig, Measures, RolloutParams
 
+mjx = quiet.import_mjx()  # without the "Failed to import warp" lines of a machine without it
+
 # Arrays traced, the fields marked static (model, index, task, ...) hashed into the compilation.
 jax.tree_util.register_dataclass(RolloutParams)
-
-
-def resolve_impl(impl: str) -> str:
-    """`auto` -> `warp` on an NVIDIA GPU when mujoco_warp imports, else `jax`; others unchanged."""
-    if impl != "auto":
-        return impl
-    import jax
-
-    if jax.default_backend() != "gpu":
-        return "jax"
-    try:
-        import mujoco_warp  # noqa: F401
-    except ImportError:
-        return "jax"
-    return "warp"
 
 
 def device_params(params: RolloutParams) -> RolloutParams:
@@ -166,11 +154,15 @@ def make_simulator(cfg: GraspConfig, obj: objects.ObjectModel) -> boundary.VmapS
     """`jax.jit(jax.vmap(rollout))` over batches of `cfg.sim.batch_size` on the default device.
 
     Args:
-        cfg: the grasp config, `sim.backend` mjx and `sim.impl` resolved (`grasp.resolve_config`).
+        cfg: the grasp config, `sim.backend` mjx and `sim.impl` resolved (`grasp.resolve_config`);
+            `sim.batch_size` 0 is chosen here (`backends.mjx_batch_size`).
         obj: the loaded object.
     """
     m = build_model(obj, cfg.gripper, cfg.sim)
     impl = cfg.sim.impl
+    if not cfg.sim.batch_size:
+        batch_size = backends.mjx_batch_size(impl, cfg.sim.njmax)
+        cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, batch_size=batch_size))
     params = grasp.rollout_params(cfg, m, obj.T_og, impl, cfg.sim.batch_size)
     # On the CPU a batch larger than jaxlib's inline LAPACK limit deadlocks (see
     # boundary._LAPACK_INLINE_FLOPS; 219 cells for the grasp scenes' nv = 14): it runs as equal

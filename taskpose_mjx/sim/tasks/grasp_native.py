@@ -6,13 +6,14 @@ the stepping differs (`mujoco.mj_step` in a Python loop). `make_simulator` runs 
 pool (`boundary.PoolSimulator`), each worker building the scene once. Nothing here imports JAX.
 """
 
+import dataclasses
 from collections.abc import Callable
 
 import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx.sim import boundary, objects
+from taskpose_mjx.sim import backends, boundary, objects
 from taskpose_mjx.sim.scenes.grasp import build_model
 from taskpose_mjx.sim.tasks import grasp
 from taskpose_mjx.sim.tasks.grasp import GraspConfig, RolloutParams
@@ -150,9 +151,15 @@ def make_simulator(cfg: GraspConfig, obj: objects.ObjectModel) -> boundary.PoolS
     """Native MuJoCo over a process pool of `cfg.sim.workers` (0: one per core).
 
     Args:
-        cfg: the grasp config, `sim.backend` native.
+        cfg: the grasp config, `sim.backend` native; `sim.workers` and `sim.batch_size` 0 are
+            chosen here (every core; `backends.native_batch_size`).
         obj: the loaded object.
     """
+    workers = backends.workers(cfg.sim.workers)
+    batch_size = cfg.sim.batch_size or backends.native_batch_size(workers)
+    cfg = dataclasses.replace(
+        cfg, sim=dataclasses.replace(cfg.sim, workers=workers, batch_size=batch_size)
+    )
     params = native_params(cfg, build_model(obj, cfg.gripper, cfg.sim), obj.T_og)
     return boundary.PoolSimulator(
         _start_worker,
