@@ -12,7 +12,9 @@ defaults:
   - override hydra/job_logging: stdout  # log to the terminal, never a file in the cwd
   - _self_
 
-store: maps/${hydra:runtime.choices.task}/${hydra:runtime.choices.object}.zarr
+# One store per task, object and grid: their config names, each with a short hash of its values
+# when they are overridden (cli.config_label), e.g. maps/grasp/cracker_box-quickstart.zarr.
+store: maps/${hydra:runtime.choices.task}/${taskpose_label:object,${hydra:runtime.choices.object},${object}}-${taskpose_label:grid,${hydra:runtime.choices.grid},${grid}}.zarr
 progress: true
 # Seconds to wait for one batch's results (after its compilation) before the sweep stops with
 # an error naming the stalled batch; the chunks finished until then stay saved. null: no limit.

@@ -3,9 +3,11 @@
 
 This is the only module that sees Hydra. Each app turns its `DictConfig` into plain containers once,
 validates them and builds the frozen task config and the `ErrorGrid` before anything is simulated or
-jitted; a bad config ends the process with a one-line message and exit status 2. The apps dispatch
-on the task protocol (`sim/tasks/__init__.py`): a task without a decision experiment or without
-anything to draw is refused by `taskpose-evaluate` or `taskpose-render` in the same way.
+jitted; a bad config or file ends the process with a one-line message and exit status 2 (in a
+multirun, the job is skipped and the failures are listed at the end, exit status 2). Ctrl-C ends a
+sweep with the count of saved cells and exit status 130; a stalled batch with exit status 3. The
+apps dispatch on the task protocol (`sim/tasks/__init__.py`): a task without a decision experiment
+or without anything to draw is refused by `taskpose-evaluate` or `taskpose-render` in the same way.
 """
 
 import argparse
@@ -14,6 +16,8 @@ import importlib
 import os
 import sys
 import threading
+import zipfile
+import zlib
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
@@ -33,6 +37,16 @@ OPTIONAL_KEYS = frozenset({"progress", "collect_timeout_s"})
 RENDER_KEYS = frozenset({*SWEEP_KEYS, "error", "out_dir", "width", "height"})
 EXIT_BAD_CONFIG = 2
 EXIT_STALLED = 3
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for a command ended by Ctrl-C
+
+
+class _SkipJob(Exception):
+    """Ends one job of a multirun after its failure was reported; the others run on."""
+
+
+# Failures of this process's multirun jobs: (job number, overrides, message).
+_MULTIRUN_FAILURES: list[tuple[int, str, str]] = []
+_MULTIRUN_JOBS: list[int] = []
 
 
 class ConfigError(ValueError):
@@ -141,6 +155,9 @@ def sweep_job(d: Mapping, task_name: str) -> SweepJob:
     grid = grid_from_dict(d["grid"])
     _, randomize = _randomize(d)
     task, task_config = _task_config(d, task_name)
+    mesh = getattr(getattr(task_config, "object", None), "mesh", None)
+    if mesh is not None and not Path(mesh).is_file():
+        raise ConfigError(f"object.mesh: no mesh file at {mesh}")
     try:
         configs, _ = physics_draws(task_config, randomize)
     except ValueError as e:
@@ -156,9 +173,57 @@ def sweep_job(d: Mapping, task_name: str) -> SweepJob:
     )
 
 
+def _multirun_job() -> tuple[int, str] | None:
+    """(job number, its overrides) in a Hydra multirun, else None."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+        from hydra.types import RunMode
+
+        hydra = HydraConfig.get()
+    except (ImportError, ValueError):  # not inside a Hydra app
+        return None
+    if hydra.mode != RunMode.MULTIRUN:
+        return None
+    return int(hydra.job.num), " ".join(hydra.overrides.task)
+
+
 def _fail(prog: str, e: Exception) -> None:
+    """Reports `e` on one line; exits with status 2, or in a multirun skips to the next job."""
     message = " ".join(str(e).split())
-    print(f"{prog}: error: {message}", file=sys.stderr)
+    job = _multirun_job()
+    if job is None:
+        print(f"{prog}: error: {message}", file=sys.stderr)
+        sys.exit(EXIT_BAD_CONFIG)
+    num, overrides = job
+    print(f"{prog}: job {num} ({overrides}): error: {message}", file=sys.stderr, flush=True)
+    _MULTIRUN_FAILURES.append((num, overrides, message))
+    raise _SkipJob
+
+
+def _job(app: Any) -> Any:
+    """Wraps a Hydra app so that a multirun goes on past a failed job."""
+
+    def run(cfg: Any) -> None:
+        job = _multirun_job()
+        if job is not None:
+            _MULTIRUN_JOBS.append(job[0])
+        try:
+            app(cfg)
+        except _SkipJob:
+            pass
+
+    return run
+
+
+def _report_multirun(prog: str) -> None:
+    """After a multirun: lists the failed jobs and exits with status 2 if there were any."""
+    if not _MULTIRUN_FAILURES:
+        return
+    failed = "; ".join(f"job {n} ({o})" for n, o, _ in _MULTIRUN_FAILURES)
+    print(
+        f"{prog}: {len(_MULTIRUN_FAILURES)} of {len(_MULTIRUN_JOBS)} jobs failed: {failed}",
+        file=sys.stderr,
+    )
     sys.exit(EXIT_BAD_CONFIG)
 
 
@@ -176,7 +241,12 @@ def _sweep_app(cfg: Any) -> None:
         check_resumable,
         open_acceptance,
     )
-    from taskpose_mjx.sim.sweep import SweepStalledError, outcome_config, run_sweep
+    from taskpose_mjx.sim.sweep import (
+        SweepInterrupted,
+        SweepStalledError,
+        outcome_config,
+        run_sweep,
+    )
 
     try:
         job = sweep_job(*_resolved(cfg))
@@ -190,8 +260,12 @@ def _sweep_app(cfg: Any) -> None:
         return
     simulators = []
     try:
-        for draw in job.draw_configs:
-            simulators.append(job.task.make_simulator(draw))
+        try:
+            for draw in job.draw_configs:
+                simulators.append(job.task.make_simulator(draw))
+        except (OSError, ValueError) as e:  # e.g. an unreadable mesh, a bad physics option
+            _fail("taskpose-sweep", e)
+        print(f"taskpose-sweep: {_start_line(simulators[0], job)}", file=sys.stderr, flush=True)
         summary = run_sweep(
             job.store,
             job.grid,
@@ -205,14 +279,36 @@ def _sweep_app(cfg: Any) -> None:
     except SweepStalledError as e:
         print(f"taskpose-sweep: error: {e}", file=sys.stderr, flush=True)
         _exit_stalled(simulators)
+    except (SweepInterrupted, KeyboardInterrupt) as e:
+        what = e if isinstance(e, SweepInterrupted) else "interrupted before the sweep started"
+        print(f"taskpose-sweep: {what}", file=sys.stderr, flush=True)
+        _exit_now(simulators, EXIT_INTERRUPTED)
     finally:
         for simulator in simulators:
             simulator.close()
     print(f"{job.store}: {summary.line()}")
 
 
+def _start_line(simulator: Any, job: SweepJob) -> str:
+    """What runs: backend, device, batch size, and the store with its saved cells."""
+    from taskpose_mjx.sim import backends
+
+    sim = simulator.config.sim
+    backend = backends.describe(sim.backend, getattr(sim, "impl", ""))
+    draws = f", {len(job.draw_configs)} physics draws" if job.randomize.active else ""
+    return (
+        f"{backend} on {simulator.device}, batch size {simulator.batch_size}{draws}; "
+        f"{job.grid.size} cells into {job.store}"
+    )
+
+
 def _exit_stalled(simulators: list) -> None:
-    """Ends the process after a stall, whatever the stalled computation still holds.
+    """Ends the process after a stall, whatever the stalled computation still holds."""
+    _exit_now(simulators, EXIT_STALLED)
+
+
+def _exit_now(simulators: list, status: int) -> None:
+    """Ends the process with `status`, whatever a stalled or interrupted computation still holds.
 
     Closing a process pool waits for its busy workers, and so do the interpreter's exit handlers:
     each simulator gets a few seconds to close, then the process exits without them. The store
@@ -223,7 +319,7 @@ def _exit_stalled(simulators: list) -> None:
     closer.join(timeout=10)
     sys.stdout.flush()
     sys.stderr.flush()
-    os._exit(EXIT_STALLED)
+    os._exit(status)
 
 
 def render_job(d: Mapping, task_name: str) -> tuple[tasks.Task, Any, np.ndarray]:
@@ -294,17 +390,56 @@ def _evaluate_app(cfg: Any) -> None:
     print(experiment.report(experiment.run(config)))
 
 
-def _hydra_main(app: Any, config_name: str) -> None:
+def config_label(group: str, choice: str, node: Mapping) -> str:
+    """A config's part of a default store name: its name, plus a short hash when overridden.
+
+    `grid=quickstart` gives "quickstart"; `grid=quickstart grid.t_step=0.02` gives "quickstart-"
+    and the first 8 hex digits of the grid's hash, and `object=mug object.mesh=...` "mug-" and the
+    object's, so that stores of different grids or objects never share a path.
+
+    Args:
+      group: the config group (`grid`, `object`).
+      choice: the selected config (`conf/<group>/<choice>.yaml`).
+      node: the resolved node.
+    """
+    from omegaconf import DictConfig, OmegaConf
+
+    from taskpose_mjx.core.store_config import config_hash
+
+    values = OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
+    path = resources.files("taskpose_mjx.conf") / group / f"{choice}.yaml"
+    try:
+        named = OmegaConf.to_container(OmegaConf.create(path.read_text()))
+    except (OSError, ValueError):
+        named = None
+    if named is not None and config_hash(named) == config_hash(dict(values)):
+        return choice
+    return f"{choice}-{config_hash(dict(values))[:8]}"
+
+
+def _register_resolvers() -> None:
+    from omegaconf import OmegaConf
+
+    if not OmegaConf.has_resolver("taskpose_label"):
+        OmegaConf.register_new_resolver("taskpose_label", config_label)
+
+
+def _hydra_main(app: Any, config_name: str, prog: str) -> None:
     import hydra
 
+    from taskpose_mjx.sim import quiet
+
+    quiet.silence_jax_probing()
+    _register_resolvers()
     # An absolute file path: the package's conf/ is data, not an importable module.
     conf = str(resources.files("taskpose_mjx.conf"))
-    hydra.main(version_base=None, config_path=conf, config_name=config_name)(app)()
+    hydra.main(version_base=None, config_path=conf, config_name=config_name)(_job(app))()
+    _report_multirun(prog)
 
 
 def sweep_main() -> None:
     """`taskpose-sweep`: simulate a grid into an acceptance map (Hydra overrides as arguments)."""
-    _hydra_main(_sweep_app, "config")
+    _hydra_main(_sweep_app, "config", "taskpose-sweep")
 
 
 def render_main() -> None:
@@ -312,12 +447,12 @@ def render_main() -> None:
     if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
         # Headless: GLFW cannot open a context; mujoco reads MUJOCO_GL when it is first imported.
         os.environ.setdefault("MUJOCO_GL", "egl")
-    _hydra_main(_render_app, "render")
+    _hydra_main(_render_app, "render", "taskpose-render")
 
 
 def evaluate_main() -> None:
     """`taskpose-evaluate [task=ik]`: the decision experiment (BE, VC, GU, Ours), tables and plot."""
-    _hydra_main(_evaluate_app, "evaluate")
+    _hydra_main(_evaluate_app, "evaluate", "taskpose-evaluate")
 
 
 def example_distribution_path(name: str = "cracker_box") -> Path:
@@ -325,18 +460,51 @@ def example_distribution_path(name: str = "cracker_box") -> Path:
     return Path(str(resources.files("taskpose_mjx.assets") / "examples" / f"{name}.npz"))
 
 
+def read_npz(path: str | Path) -> dict[str, np.ndarray]:
+    """Every array of an npz file, read without pickles (`allow_pickle=False`).
+
+    Raises:
+      ValueError: in one line, when the file is missing, empty, truncated, not an npz archive (a
+        single .npy array, random bytes), or holds an array that is not plain numbers (an object
+        array would need a pickle).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file")
+    if path.stat().st_size == 0:
+        raise ValueError(f"{path} is empty, not an .npz file")
+    try:
+        f = np.load(path, allow_pickle=False)
+        if not isinstance(f, np.lib.npyio.NpzFile):
+            raise ValueError(f"{path} holds a single .npy array, not an .npz of named arrays")
+        with f:
+            return {k: f[k] for k in f.files}
+    except (EOFError, OSError, zipfile.BadZipFile, zlib.error) as e:
+        raise ValueError(
+            f"{path} is not a readable .npz file (truncated or corrupt: {e})"
+        ) from None
+    except ValueError as e:
+        if "single .npy" in str(e):
+            raise
+        if "pickle" in str(e):  # numpy's advice for anything that is neither .npy nor .npz
+            raise ValueError(
+                f"{path} is not an .npz file of numeric arrays (unknown format, or an object "
+                "array, which is never unpickled)"
+            ) from None
+        raise ValueError(f"{path}: {e}") from None
+
+
 def load_distribution(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Reads `estimate (4, 4)`, `samples (N, 4, 4)` and optional `weights (N,)` from an npz file.
 
     Raises:
-      ValueError: when the file lacks `estimate` or `samples`.
+      ValueError: when the file is not a readable npz (`read_npz`) or lacks `estimate` or `samples`.
     """
-    with np.load(path) as f:
-        missing = [k for k in ("estimate", "samples") if k not in f]
-        if missing:
-            raise ValueError(f"{path} lacks {missing} (has {sorted(f.files)})")
-        weights = f["weights"] if "weights" in f else None
-        return f["estimate"], f["samples"], weights
+    f = read_npz(path)
+    missing = [k for k in ("estimate", "samples") if k not in f]
+    if missing:
+        raise ValueError(f"{path} lacks {missing} (has {sorted(f)})")
+    return f["estimate"], f["samples"], f.get("weights")
 
 
 ROTATION_SET_KEYS = ("estimate", "rotations", "rotation_probs", "translations")
@@ -347,14 +515,14 @@ def load_rotation_set(path: str | Path) -> tuple[np.ndarray, ...]:
     (T, 3)` and optional `translation_weights (T,)` from an npz file (the factored scorer's form).
 
     Raises:
-      ValueError: when the file lacks one of the four required arrays.
+      ValueError: when the file is not a readable npz (`read_npz`) or lacks one of the four
+        required arrays.
     """
-    with np.load(path) as f:
-        missing = [k for k in ROTATION_SET_KEYS if k not in f]
-        if missing:
-            raise ValueError(f"{path} lacks {missing} (has {sorted(f.files)})")
-        weights = f["translation_weights"] if "translation_weights" in f else None
-        return (*(f[k] for k in ROTATION_SET_KEYS), weights)
+    f = read_npz(path)
+    missing = [k for k in ROTATION_SET_KEYS if k not in f]
+    if missing:
+        raise ValueError(f"{path} lacks {missing} (has {sorted(f)})")
+    return (*(f[k] for k in ROTATION_SET_KEYS), f.get("translation_weights"))
 
 
 def score_main(argv: list[str] | None = None) -> None:
@@ -389,9 +557,7 @@ def score_main(argv: list[str] | None = None) -> None:
         amap = open_acceptance(args.store)
         path = example_distribution_path() if args.example else args.dist
         acceptance = amap.acceptance(count_unstable=not args.no_unstable)
-        with np.load(path) as f:
-            factored = "rotations" in f
-        if factored:
+        if "rotations" in read_npz(path):
             dist = load_rotation_set(path)
             p = success_probability_rotation_set(acceptance, amap.grid, *dist, args.p_thres)
         else:

@@ -1,5 +1,6 @@
 """Tests of the command-line edge: config validation, taskpose-score, and an end-to-end sweep."""
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -35,7 +36,9 @@ def test_grid_config_errors_are_clear():
         grid_from_dict({**GRID, "t_setp": 0.01})
     with pytest.raises(ConfigError, match="t_step must be a positive number"):
         grid_from_dict({**GRID, "t_step": -0.01})
-    with pytest.raises(ConfigError, match="not a multiple of the step"):
+    with pytest.raises(
+        ConfigError, match=r"t_limits \(tx\): the limit 0.025 is not a multiple of t_step=0.01"
+    ):
         grid_from_dict({**GRID, "t_limits": [0.025, 0.02, 0.0]})
 
 
@@ -109,7 +112,7 @@ def test_sim_randomize_gives_nominal_then_drawn_configs():
     ("override", "message"),
     [
         ("grid.t_step=-0.01", "t_step must be a positive number"),
-        ("grid.t_limits=[0.025,0.02,0.0]", "not a multiple of the step"),
+        ("grid.t_limits=[0.025,0.02,0.0]", "the limit 0.025 is not a multiple of t_step=0.01"),
         ("+task.lift_hieght=0.2", "lift_hieght"),
         ("sim.randomize.spread=1.5", "spread must lie in [0, 1)"),
     ],
@@ -152,14 +155,26 @@ def test_bundled_example_regenerates_from_its_seed():
 # Three process-pool start-ups: 54 s on the 2-core machine at load 12 (the default suite's budget
 # allows it).
 def test_native_sweep_from_the_command_line_resumes_and_matches_simulate(tmp_path):
-    from taskpose_mjx.sim import tasks
+    """The default sim=auto on a machine without a GPU: native MuJoCo, batch size chosen."""
+    from taskpose_mjx.sim import backends, tasks
     from taskpose_mjx.sim.sweep import outcome_config
 
     tiny = ["grid.t_limits=[0,0,0]", f"grid.r_limits=[0,0,{np.pi}]", f"grid.r_step={np.pi / 6}"]
-    command = [*SWEEP, "sim=native", "progress=false", *tiny]
-    proc = run([*command, "sim.batch_size=8"], tmp_path)
+    proc = run([*SWEEP, "progress=false", *tiny], tmp_path)
     assert proc.returncode == 0, proc.stderr
-    store = tmp_path / "maps" / "grasp" / "cracker_box.zarr"
+    # The import-time noise of optional backends is gone, on both streams.
+    assert "Failed to import" not in proc.stdout + proc.stderr
+    assert "Unable to initialize backend" not in proc.stdout + proc.stderr
+    workers = backends.workers(0)
+    batch = backends.native_batch_size(workers)
+    stores = sorted((tmp_path / "maps" / "grasp").iterdir())
+    assert [p.name for p in stores] == [f"cracker_box-grasp-{stores[0].name[-13:-5]}.zarr"]
+    store = stores[0]
+    start = [line for line in proc.stderr.splitlines() if line.startswith("taskpose-sweep: ")]
+    assert start == [
+        f"taskpose-sweep: native MuJoCo on {workers} CPU workers ({os.cpu_count()} cores), "
+        f"batch size {batch}; 12 cells into {store.relative_to(tmp_path)}"
+    ], proc.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["maps"]  # nothing else in the cwd
     assert "cells 12 (computed now 12)" in proc.stdout
     amap = acceptance_map.open_acceptance(store)
@@ -168,6 +183,8 @@ def test_native_sweep_from_the_command_line_resumes_and_matches_simulate(tmp_pat
     assert set(codes) <= {1, 2, 3, 4}
     attrs = amap.attrs
     assert attrs["object"]["name"] == "cracker_box" and attrs["sim"]["backend"] == "native"
+    # The batch size used is recorded; the hash does not cover it.
+    assert attrs["sim"]["batch_size"] == attrs["summary"]["batch_size"] == batch
     assert attrs["summary"]["computed"] == 12
     cfg = grasp.config_from_dict(
         {k: attrs["config"]["task"][k] | ({"batch_size": 8} if k == "sim" else {}) for k in
@@ -176,11 +193,13 @@ def test_native_sweep_from_the_command_line_resumes_and_matches_simulate(tmp_pat
     assert attrs["config_hash"] == store_config.config_hash(outcome_config(amap.grid, cfg))
     # The same cells through simulate() (no store, no runner) give the same codes.
     np.testing.assert_array_equal(tasks.simulate(cfg, amap.grid.errors(np.arange(12))), codes)
+    command = [*SWEEP, "sim=native", "progress=false", *tiny]
     again = run([*command, "sim.batch_size=5"], tmp_path)  # another batch size resumes
     assert again.returncode == 0 and "complete, nothing to simulate" in again.stdout
     # Determinism: a second store of the same config (another batch size) has the same bytes.
     other = run([*command, "sim.batch_size=5", "store=again.zarr"], tmp_path)
     assert other.returncode == 0, other.stderr
+    assert acceptance_map.open_acceptance(tmp_path / "again.zarr").attrs["sim"]["batch_size"] == 5
     for path in (store / "outcome").rglob("*"):
         if path.is_file():
             assert (
@@ -221,3 +240,171 @@ def test_evaluate_writes_the_table_and_refuses_a_bad_task(tmp_path):
     assert all(r.split(",")[2] == "2" for r in rows[1:])  # two trials each, the same ones
     bad = run([*EVALUATE, "task=walk"], tmp_path)
     assert bad.returncode != 0 and "walk" in bad.stderr
+
+
+def _saved_chunks(store: Path) -> int:
+    try:
+        return int(acceptance_map.open_acceptance(store).done_chunks().sum())
+    except (acceptance_map.AcceptanceMapError, FileNotFoundError, KeyError, ValueError):
+        return 0  # not created yet (or caught mid-creation)
+
+
+# Three native sweeps of 300 cells on one worker: about a minute on the loaded 2-core machine.
+def test_ctrl_c_saves_the_finished_chunks_exits_130_and_a_rerun_completes_the_same_map(tmp_path):
+    import re
+    import signal
+    import time
+
+    grid = [
+        "grid.t_limits=[0.02,0.02,0]",
+        f"grid.r_limits=[0,0,{np.pi}]",
+        f"grid.r_step={np.pi / 6}",
+    ]
+    # 5 x 5 x 12 = 300 cells in five chunks of 60 (one per tx); batches of 6 cells on one worker.
+    command = [*SWEEP, "sim=native", "sim.workers=1", "sim.batch_size=6", *grid]
+    clean = run([*command, "progress=false", "store=clean.zarr"], tmp_path)
+    assert clean.returncode == 0, clean.stderr
+    # Ctrl-C in a terminal signals the whole process group, pool workers included.
+    proc = subprocess.Popen(
+        [*command, "store=m.zarr"],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 240
+    while _saved_chunks(tmp_path / "m.zarr") < 1 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    saved = _saved_chunks(tmp_path / "m.zarr")
+    assert 1 <= saved < 5, "the sweep finished before the interrupt; slow it down"
+    message = err.strip().splitlines()[-1]
+    assert message == (
+        f"taskpose-sweep: interrupted: {60 * saved} of 300 cells are saved in m.zarr; re-running "
+        "the same command resumes"
+    ), err
+    # The bar counted saved cells: its last count is what the store holds.
+    counts = [int(n) for n in re.findall(r"(\d+)/300", err)]
+    assert counts and counts[-1] == 60 * saved and set(counts) <= {0, 60, 120, 180, 240}
+    partial = acceptance_map.open_acceptance(tmp_path / "m.zarr")
+    assert partial.attrs["summary"]["computed"] == 60 * saved
+    resumed = run([*command, "progress=false", "store=m.zarr"], tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"computed now {300 - 60 * saved}" in resumed.stdout
+    a = acceptance_map.open_acceptance(tmp_path / "m.zarr").outcome[...]
+    b = acceptance_map.open_acceptance(tmp_path / "clean.zarr").outcome[...]
+    assert a.tobytes() == b.tobytes() and set(np.unique(a)) >= {1, 2}
+
+
+# Two native sweeps of 12 cells (pool start-ups): about 30 s on the loaded 2-core machine.
+def test_a_multirun_goes_on_past_a_refused_job_and_reports_it_at_the_end(tmp_path):
+    tiny = ["grid.t_limits=[0,0,0]", f"grid.r_limits=[0,0,{np.pi}]", f"grid.r_step={np.pi / 6}"]
+    command = [*SWEEP, "sim=native", "sim.workers=1", "progress=false", *tiny]
+    first = run(command, tmp_path)  # the cracker box's store, at the default lift height
+    assert first.returncode == 0, first.stderr
+    # Another lift height: the cracker box's store refuses it; the mug's is new.
+    proc = run([*command, "-m", "object=cracker_box,mug", "task.lift_height=0.11"], tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    refused = [line for line in lines if line.startswith("taskpose-sweep: job 0 (")]
+    assert len(refused) == 1 and "refusing to resume" in refused[0]
+    # The difference is named as on the command line, not as the store's nested config.
+    assert "task.lift_height: 0.12 -> 0.11" in refused[0] and "task.task." not in refused[0]
+    assert lines[-1].startswith("taskpose-sweep: 1 of 2 jobs failed: job 0 (")
+    assert "object=cracker_box" in lines[-1] and "object=mug" not in lines[-1]
+    stores = sorted(p.name for p in (tmp_path / "maps" / "grasp").iterdir())
+    assert len(stores) == 2 and stores[1].startswith("mug-grasp-")
+    mug = acceptance_map.open_acceptance(tmp_path / "maps" / "grasp" / stores[1])
+    assert mug.complete == 1.0 and mug.attrs["task"]["lift_height"] == 0.11
+
+
+def test_default_store_names_never_collide_across_grids_or_objects(tmp_path):
+    from taskpose_mjx.cli import config_label
+
+    assert config_label("grid", "quickstart", _conf_yaml("grid", "quickstart")) == "quickstart"
+    other = {**_conf_yaml("grid", "quickstart"), "t_step": 0.02}
+    label = config_label("grid", "quickstart", other)
+    assert label.startswith("quickstart-") and len(label) == len("quickstart-") + 8
+    assert config_label("grid", "quickstart", dict(other)) == label  # stable
+    mug = _conf_yaml("object", "mug")
+    assert config_label("object", "mug", mug) == "mug"
+    assert config_label("object", "mug", {**mug, "mesh": "/ycb/025_mug/textured.obj"}) != "mug"
+
+
+def _conf_yaml(group: str, name: str) -> dict:
+    import importlib.resources
+
+    import yaml
+
+    path = importlib.resources.files("taskpose_mjx.conf") / group / f"{name}.yaml"
+    return yaml.safe_load(path.read_text())
+
+
+def test_a_missing_or_unreadable_mesh_is_one_line(tmp_path):
+    tiny = ["grid.t_limits=[0,0,0]", f"grid.r_limits=[0,0,{np.pi}]", f"grid.r_step={np.pi / 6}"]
+    command = [*SWEEP, "sim=native", "progress=false", "store=m.zarr", *tiny]
+    proc = run([*command, f"object.mesh={tmp_path / 'nope.obj'}"], tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == (
+        f"taskpose-sweep: error: object.mesh: no mesh file at {tmp_path / 'nope.obj'}"
+    )
+    (tmp_path / "bad.obj").write_text("this is not a mesh\n")
+    proc = run([*command, f"object.mesh={tmp_path / 'bad.obj'}"], tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert (
+        len(lines) == 1 and lines[0].startswith("taskpose-sweep: error: ") and "bad.obj" in lines[0]
+    )
+
+
+def _corrupt_files(tmp_path: Path) -> dict[str, Path]:
+    from taskpose_mjx.cli import example_distribution_path
+
+    good = example_distribution_path().read_bytes()
+    files = {
+        "empty": b"",
+        "truncated": good[: len(good) // 2],
+        "random bytes": np.random.default_rng(0).bytes(4096),
+    }
+    paths = {}
+    for name, data in files.items():
+        paths[name] = tmp_path / f"{name.replace(' ', '_')}.npz"
+        paths[name].write_bytes(data)
+    np.save(tmp_path / "one.npy", np.eye(4))
+    paths["a single .npy"] = (tmp_path / "one.npy").rename(tmp_path / "one.npz")
+    np.savez(tmp_path / "pickled.npz", estimate=np.array([{"a": 1}], object), samples=np.eye(4))
+    paths["an object array"] = tmp_path / "pickled.npz"
+    return paths
+
+
+def test_score_refuses_corrupt_npz_files_in_one_line_without_unpickling(tmp_path):
+    from test_sweep import sweep
+
+    from taskpose_mjx.cli import example_distribution_path
+
+    store = tmp_path / "m.zarr"
+    sweep(store)
+    expected = {
+        "empty": "is empty, not an .npz file",
+        "truncated": "is not a readable .npz file (truncated or corrupt",
+        "random bytes": "is not an .npz file of numeric arrays",
+        "a single .npy": "holds a single .npy array, not an .npz of named arrays",
+        "an object array": "is not an .npz file of numeric arrays",
+    }
+    for name, path in _corrupt_files(tmp_path).items():
+        proc = run([*SCORE, str(store), str(path)], tmp_path)
+        assert proc.returncode == 2, (name, proc.stderr)
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"taskpose-score: error: {path}"), lines
+        assert expected[name] in lines[0] and "allow_pickle" not in lines[0], (name, lines)
+    # A reflection as the estimate is refused as a reflection.
+    with np.load(example_distribution_path(), allow_pickle=False) as f:
+        dist = dict(f)
+    dist["estimate"][:3, 0] *= -1
+    np.savez(tmp_path / "mirror.npz", **dist)
+    proc = run([*SCORE, str(store), str(tmp_path / "mirror.npz")], tmp_path)
+    assert proc.returncode == 2 and "estimate must hold rotations, not reflections" in proc.stderr

@@ -168,7 +168,9 @@ def test_changed_grid_is_refused_naming_both_hashes_and_the_difference(tmp_path)
 def test_changed_task_setting_is_refused(tmp_path):
     store = tmp_path / "m.zarr"
     sweep(store)
-    with pytest.raises(acceptance_map.AcceptanceMapError, match=r"task\.threshold: 0\.01 -> 0\.02"):
+    with pytest.raises(
+        acceptance_map.AcceptanceMapError, match=r"run\): threshold: 0\.01 -> 0\.02"
+    ):
         sweep(store, cfg=FakeConfig(threshold=0.02))
 
 

@@ -44,7 +44,7 @@ from zarr.core.buffer import Buffer
 from zarr.storage import LocalStore
 
 from taskpose_mjx.core.grid import AXIS_NAMES, ErrorGrid
-from taskpose_mjx.core.store_config import config_diff, config_hash
+from taskpose_mjx.core.store_config import config_hash, store_config_diff
 from taskpose_mjx.outcomes import SIMULATED, Outcome
 
 SCHEMA_VERSION = 2  # 2: nested attribute values as JSON text (`encode_attrs`)
@@ -482,7 +482,7 @@ def check_resumable(path: str | os.PathLike, config: Mapping) -> bool:
     attrs = open_acceptance(path).attrs
     old, digest = attrs.get("config_hash"), config_hash(config)
     if old != digest:
-        diff = config_diff(attrs.get("config", {}), dict(config))
+        diff = store_config_diff(attrs.get("config", {}), dict(config))
         raise AcceptanceMapError(
             f"{path} was written with config hash {old}, this run has {digest}; refusing to resume. "
             f"Differences (store -> run): {'; '.join(diff) or 'none recorded'}. "

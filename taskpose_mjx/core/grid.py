@@ -37,15 +37,26 @@ def _three(name: str, value: Sequence[float]) -> tuple[float, float, float]:
     return values  # type: ignore[return-value]
 
 
-def _count(name: str, span: float, step: float, hint: str = "") -> int:
-    steps = span / step
-    k = round(steps)
-    if abs(steps - k) > _MULTIPLE_TOLERANCE:
-        raise ValueError(
-            f"{name}: the span {span:g} is not a multiple of the step {step:g} ({steps:.6g} steps)"
-            + hint
-        )
-    return k
+def _check_multiple(name: str, axis: str, limit: float, step: float, periodic: bool) -> None:
+    """Refuses a limit (or, on a periodic axis, 2π) that is not a whole number of steps."""
+    step_name = "t_step" if name == "t_limits" else "r_step"
+    length, what = (
+        (2 * math.pi, "2 pi, its period,") if periodic else (limit, f"the limit {limit:g}")
+    )
+    steps = length / step
+    if abs(steps - round(steps)) <= _MULTIPLE_TOLERANCE:
+        return
+    if periodic:
+        fix = f"choose an {step_name} that divides 2 pi (e.g. pi/12)"
+    elif axis == "ry" and limit == RY_LIMIT:
+        fix = "ry reaches at most pi/2: give ry a limit that is a multiple of r_step"
+    else:
+        below, above = math.floor(steps) * step, math.ceil(steps) * step
+        fix = f"limits must be multiples of their step, e.g. {below:g} or {above:g}"
+    raise ValueError(
+        f"{name} ({axis}): {what} is not a multiple of {step_name}={step:g} ({steps:.6g} "
+        f"steps); {fix}"
+    )
 
 
 def _is_periodic(axis: str, limit: float) -> bool:
@@ -104,11 +115,7 @@ class ErrorGrid:
         ):
             for axis, limit in zip(axes, limits, strict=True):
                 # A limit that is a multiple of its step puts zero error on a cell.
-                span = 2 * math.pi if _is_periodic(axis, limit) else limit
-                hint = ""
-                if axis == "ry" and limit == RY_LIMIT:
-                    hint = "; ry reaches at most pi/2: give ry a limit that is a multiple of r_step"
-                _count(f"{name} ({axis})", span, step, hint)
+                _check_multiple(name, axis, limit, step, _is_periodic(axis, limit))
 
     @functools.cached_property
     def periodic(self) -> tuple[bool, ...]:

@@ -46,3 +46,28 @@ def config_diff(old: object, new: object, prefix: str = "") -> list[str]:
     if canonical_json(old) != canonical_json(new):
         return [f"{prefix or '(root)'}: {canonical_json(old)} -> {canonical_json(new)}"]
     return []
+
+
+# Where each top-level key of an outcome config lives on the command line: the task config's
+# sections are the command line's own groups (`task.lift_height`, `sim.impl`, `object.mass`), the
+# physics draws are `sim.randomize`.
+_COMMAND_LINE = {"task": "", "randomize": "sim.randomize"}
+
+
+def store_config_diff(old: Mapping, new: Mapping) -> list[str]:
+    """`config_diff` of two outcome configs (`sweep.outcome_config`), keys named as on the command
+    line: `task.lift_height`, `sim.impl`, `grid.t_step`, `sim.randomize.n`."""
+    out = []
+    for key in sorted(set(old) | set(new), key=str):
+        prefix = _COMMAND_LINE.get(key, key)
+        if key not in new or key not in old:
+            out.extend(
+                config_diff(
+                    {key: old[key]} if key in old else {},
+                    {key: new[key]} if key in new else {},
+                    prefix.rpartition(".")[0],
+                )
+            )
+        else:
+            out.extend(config_diff(old[key], new[key], prefix))
+    return out

@@ -7,6 +7,10 @@ completed; a chunk is written, then flagged done, as soon as its last cell is kn
 flagged chunks. The simulator's `dispatch` is the batch boundary (`boundary.py`): where
 `jit(vmap(rollout))` (MJX) or the process pool (native) runs.
 
+Ctrl-C (SIGINT) stops dispatching: every chunk completed until then is already written and
+flagged, the summary is stored, and `SweepInterrupted` says how many cells are saved; re-running
+resumes. The progress bar counts saved cells, i.e. it moves when a chunk is written.
+
 A watchdog bounds every collect: a simulator that gives no codes for a batch within
 `collect_timeout_s` raises `SweepStalledError` naming the batch, its first cell and its chunk. The
 chunks written until then stay written, so re-running resumes after them.
@@ -43,6 +47,23 @@ EXECUTION_KEYS = frozenset({"batch_size", "workers"})
 DEFAULT_COLLECT_TIMEOUT_S = 600.0
 
 
+class SweepInterrupted(Exception):
+    """The sweep was interrupted (Ctrl-C); every chunk completed before is saved.
+
+    Attributes:
+      saved_cells: cells of the grid now in the store (this run's and earlier runs').
+      cells: cells in the grid.
+      store: the store's path.
+    """
+
+    def __init__(self, saved_cells: int, cells: int, store: os.PathLike):
+        super().__init__(
+            f"interrupted: {saved_cells} of {cells} cells are saved in {store}; re-running the "
+            "same command resumes"
+        )
+        self.saved_cells, self.cells, self.store = saved_cells, cells, store
+
+
 class SweepStalledError(RuntimeError):
     """A simulator gave no codes for a batch within the collect timeout.
 
@@ -66,6 +87,8 @@ class SweepSummary:
     Attributes:
       cells: cells in the grid.
       computed: cells simulated by this run (a resumed run skips finished chunks).
+      batch_size: errors per simulator call in this run (an execution setting: chosen for the
+        machine when the config leaves it, never changing an outcome).
       success, unstable, failure, invalid, not_computed: cells of the whole map with each code.
       wall_s: wall time of this run, compilation included.
       cells_per_s: `computed / wall_s`.
@@ -75,6 +98,7 @@ class SweepSummary:
 
     cells: int
     computed: int
+    batch_size: int
     success: int
     unstable: int
     failure: int
@@ -312,6 +336,8 @@ def run_sweep(
         return codes of a wrong shape or outside 1..4, or `collect_timeout_s` is not positive.
       SweepStalledError: when a batch's codes do not come within `collect_timeout_s`; the chunks
         completed before it are in the store.
+      SweepInterrupted: on Ctrl-C (KeyboardInterrupt), after storing the summary; the chunks
+        completed before it are in the store.
     """
     if collect_timeout_s is not None and not collect_timeout_s > 0:
         raise ValueError(f"collect_timeout_s must be positive or None, got {collect_timeout_s!r}")
@@ -398,10 +424,26 @@ def run_sweep(
                 del buffers[chunk], filled[chunk]
                 saved += 1
                 saved_cells += size
+                bar.update(size)  # the bar counts saved cells
         computed += len(batch.flat)
-        bar.update(len(batch.flat))
         steps_per_s = computed * steps_per_cell / max(time.perf_counter() - start, 1e-9)
         bar.set_postfix_str(f"env-steps/s={steps_per_s:.3g}", refresh=False)
+
+    def summarise() -> SweepSummary:
+        wall = time.perf_counter() - start
+        counts = amap.code_counts()
+        summary = SweepSummary(
+            cells=grid.size,
+            computed=saved_cells,
+            batch_size=batch_size,
+            **{k: counts[k] for k in ("success", "unstable", "failure", "invalid", "not_computed")},
+            wall_s=wall,
+            cells_per_s=saved_cells / wall,
+            env_steps_per_s=saved_cells * steps_per_cell / wall,
+        )
+        if saved_cells:  # a run that found the map complete keeps the summary that finished it
+            amap.update_attrs(summary=dataclasses.asdict(summary))
+        return summary
 
     in_flight: collections.deque = collections.deque()
     try:
@@ -412,18 +454,12 @@ def run_sweep(
                 collect(*in_flight.popleft())
         while in_flight:
             collect(*in_flight.popleft())
+    except KeyboardInterrupt:
+        # The batches in flight are dropped; every chunk they had not completed is recomputed
+        # on resume, every chunk completed before is written and flagged.
+        bar.close()
+        summarise()
+        raise SweepInterrupted(grid.size - remaining + saved_cells, grid.size, amap.path) from None
     finally:
         bar.close()
-    wall = time.perf_counter() - start
-    counts = amap.code_counts()
-    summary = SweepSummary(
-        cells=grid.size,
-        computed=computed,
-        **{k: counts[k] for k in ("success", "unstable", "failure", "invalid", "not_computed")},
-        wall_s=wall,
-        cells_per_s=computed / wall,
-        env_steps_per_s=computed * steps_per_cell / wall,
-    )
-    if computed:  # a run that found the map complete keeps the summary of the run that finished it
-        amap.update_attrs(summary=dataclasses.asdict(summary))
-    return summary
+    return summarise()

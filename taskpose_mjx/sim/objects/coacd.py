@@ -94,7 +94,7 @@ def cached_hulls(
     path = folder / f"{cache_key(mesh_hash, cfg)}.npz"
     if path.is_file():
         try:
-            with np.load(path) as z:
+            with np.load(path, allow_pickle=False) as z:
                 return np.split(z["vertices"], z["offsets"][1:-1])
         except (OSError, KeyError, ValueError):
             pass  # a corrupt or foreign file: decompose again and overwrite it
