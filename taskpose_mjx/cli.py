@@ -10,6 +10,8 @@ apps dispatch on the task protocol (`sim/tasks/__init__.py`): a task without a d
 or without anything to draw is refused by `taskpose-evaluate` or `taskpose-render` in the same way.
 """
 
+from __future__ import annotations
+
 import argparse
 import dataclasses
 import importlib
@@ -22,13 +24,18 @@ from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.sim import tasks
-from taskpose_mjx.sim.sweep import DEFAULT_COLLECT_TIMEOUT_S, RandomizeConfig, physics_draws
+
+if TYPE_CHECKING:
+    from taskpose_mjx.core.grid import ErrorGrid
+    from taskpose_mjx.sim.sweep import RandomizeConfig
+
+# JAX, zarr and the sweep runner are imported where they are used, not here: a native sweep's
+# pool workers (spawned) re-import the console script, hence this module, and need none of them.
 
 TASK_KEYS = ("task", "object", "gripper", "sim")
 GRID_KEYS = ("t_limits", "t_step", "r_limits", "r_step")
@@ -84,6 +91,8 @@ def grid_from_dict(d: Mapping) -> ErrorGrid:
     Raises:
       ConfigError: naming the offending key or value.
     """
+    from taskpose_mjx.core.grid import ErrorGrid
+
     if not isinstance(d, Mapping):
         raise ConfigError(f"grid must be a mapping of {', '.join(GRID_KEYS)}, got {d!r}")
     unknown = sorted(set(d) - set(GRID_KEYS))
@@ -99,6 +108,8 @@ def grid_from_dict(d: Mapping) -> ErrorGrid:
 
 
 def _randomize(d: Mapping) -> tuple[dict, RandomizeConfig]:
+    from taskpose_mjx.sim.sweep import RandomizeConfig
+
     # `sim.randomize` belongs to the runner, not to the task's physics config.
     sim = dict(d.get("sim") or {})
     r = sim.pop("randomize", None) or {}
@@ -151,6 +162,8 @@ def sweep_job(d: Mapping, task_name: str) -> SweepJob:
       ConfigError: on a typo in a key, a missing key, or an invalid value (e.g. a negative step or a
         limit that is not a multiple of its step).
     """
+    from taskpose_mjx.sim.sweep import DEFAULT_COLLECT_TIMEOUT_S, physics_draws
+
     _check_keys(d, SWEEP_KEYS)
     grid = grid_from_dict(d["grid"])
     _, randomize = _randomize(d)

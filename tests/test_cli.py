@@ -408,3 +408,11 @@ def test_score_refuses_corrupt_npz_files_in_one_line_without_unpickling(tmp_path
     np.savez(tmp_path / "mirror.npz", **dist)
     proc = run([*SCORE, str(store), str(tmp_path / "mirror.npz")], tmp_path)
     assert proc.returncode == 2 and "estimate must hold rotations, not reflections" in proc.stderr
+
+
+def test_importing_the_command_line_module_starts_no_jax():
+    """A native sweep's spawned pool workers re-import the console script, hence `cli`."""
+    heavy = ("jax", "jaxlib", "mujoco.mjx", "warp", "zarr")
+    code = f"import sys, taskpose_mjx.cli; print([m for m in {heavy!r} if m in sys.modules])"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
