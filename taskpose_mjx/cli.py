@@ -213,10 +213,12 @@ def _fail(prog: str, e: Exception) -> None:
     raise _SkipJob
 
 
-def _job(app: Any) -> Any:
-    """Wraps a Hydra app so that a multirun goes on past a failed job."""
+def _job(app: Any, prog: str) -> Any:
+    """Wraps a Hydra app so that a multirun goes on past a failed job, and Ctrl-C is one line."""
 
     def run(cfg: Any) -> None:
+        from taskpose_mjx.sim.sweep import SweepInterrupted
+
         job = _multirun_job()
         if job is not None:
             _MULTIRUN_JOBS.append(job[0])
@@ -224,6 +226,12 @@ def _job(app: Any) -> Any:
             app(cfg)
         except _SkipJob:
             pass
+        except (SweepInterrupted, KeyboardInterrupt) as e:  # e.g. an experiment's own sweeps
+            print(
+                f"{prog}: {e if isinstance(e, SweepInterrupted) else 'interrupted'}",
+                file=sys.stderr,
+            )
+            sys.exit(EXIT_INTERRUPTED)
 
     return run
 
@@ -446,7 +454,7 @@ def _hydra_main(app: Any, config_name: str, prog: str) -> None:
     _register_resolvers()
     # An absolute file path: the package's conf/ is data, not an importable module.
     conf = str(resources.files("taskpose_mjx.conf"))
-    hydra.main(version_base=None, config_path=conf, config_name=config_name)(_job(app))()
+    hydra.main(version_base=None, config_path=conf, config_name=config_name)(_job(app, prog))()
     _report_multirun(prog)
 
 

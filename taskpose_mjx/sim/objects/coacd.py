@@ -3,10 +3,11 @@
 A decomposition takes minutes; its hulls are cached as an npz keyed by the mesh bytes and every
 parameter that changes them (`cache_key`), in `$TASKPOSE_CACHE` or `~/.cache/taskpose_mjx/coacd`.
 Before decomposing, one line on stderr names the object, the parameters and the cache file, and a
-heartbeat line follows every `HEARTBEAT_S` seconds until CoACD returns (it releases the GIL).
+heartbeat line follows every `HEARTBEAT_S` seconds until CoACD returns. CoACD runs in a thread
+(it releases the GIL) while the calling thread waits, so that Ctrl-C is not held up until the
+decomposition ends.
 """
 
-import contextlib
 import dataclasses
 import hashlib
 import json
@@ -15,9 +16,9 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
@@ -29,29 +30,38 @@ if TYPE_CHECKING:
 # Bump when the hull pipeline changes, so that stale caches are not reused.
 CACHE_VERSION = 2
 HEARTBEAT_S = 30.0
+T = TypeVar("T")
 
 
 def _log(message: str) -> None:
     print(f"taskpose_mjx: {message}", file=sys.stderr, flush=True)
 
 
-@contextlib.contextmanager
-def _heartbeat(label: str, every: float) -> Iterator[None]:
-    """Prints a line every `every` seconds while the body runs."""
-    stop = threading.Event()
+def _with_heartbeat(label: str, every: float, fn: Callable[[], T]) -> T:
+    """`fn()` in a daemon thread; this thread prints a line every `every` seconds until it ends.
+
+    The wait is interruptible: Ctrl-C raises KeyboardInterrupt here at once (the abandoned thread
+    cannot keep the process alive).
+    """
+    box: list = []
+    done = threading.Event()
+
+    def run() -> None:
+        try:
+            box.append((True, fn()))
+        except BaseException as e:  # noqa: BLE001 - re-raised in the calling thread
+            box.append((False, e))
+        finally:
+            done.set()
+
     start = time.monotonic()
-
-    def beat() -> None:
-        while not stop.wait(every):
-            _log(f"CoACD still decomposing {label} ({time.monotonic() - start:.0f} s)")
-
-    thread = threading.Thread(target=beat, name="taskpose-coacd-heartbeat", daemon=True)
-    thread.start()
-    try:
-        yield
-    finally:
-        stop.set()
-        thread.join()
+    threading.Thread(target=run, name="taskpose-coacd", daemon=True).start()
+    while not done.wait(every):
+        _log(f"CoACD still decomposing {label} ({time.monotonic() - start:.0f} s)")
+    ok, value = box[0]
+    if not ok:
+        raise value
+    return value
 
 
 def default_cache_dir() -> Path:
@@ -107,8 +117,7 @@ def cached_hulls(
         f"{path} (folder: $TASKPOSE_CACHE, default ~/.cache/taskpose_mjx/coacd)"
     )
     start = time.monotonic()
-    with _heartbeat(label, HEARTBEAT_S):
-        hulls = decompose(vertices, faces, cfg.coacd)
+    hulls = _with_heartbeat(label, HEARTBEAT_S, lambda: decompose(vertices, faces, cfg.coacd))
     _log(f"CoACD: {len(hulls)} hulls of {label} in {time.monotonic() - start:.0f} s")
     offsets = np.cumsum([0] + [len(h) for h in hulls])
     folder.mkdir(parents=True, exist_ok=True)
