@@ -307,7 +307,8 @@ def test_a_multirun_goes_on_past_a_refused_job_and_reports_it_at_the_end(tmp_pat
     first = run(command, tmp_path)  # the cracker box's store, at the default lift height
     assert first.returncode == 0, first.stderr
     # Another lift height: the cracker box's store refuses it; the mug's is new.
-    proc = run([*command, "-m", "object=cracker_box,mug", "task.lift_height=0.11"], tmp_path)
+    multirun = [*SWEEP, "-m", *command[len(SWEEP) :], "object=cracker_box,mug"]
+    proc = run([*multirun, "task.lift_height=0.11"], tmp_path)
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     refused = [line for line in lines if line.startswith("taskpose-sweep: job 0 (")]
