@@ -53,9 +53,16 @@ def query_gpu() -> Gpu | None:
     quiet.silence_jax_probing()
     import jax
 
-    try:
-        device = jax.devices("cuda")[0]
-    except RuntimeError:  # no CUDA backend: no GPU, no CUDA jaxlib, or no driver
+    device = None
+    for platform in ("cuda", "gpu"):  # "gpu" also names ROCm: kept only for an NVIDIA device
+        try:
+            device = jax.devices(platform)[0]
+        except RuntimeError:  # no such backend: no GPU, no CUDA jaxlib, or no driver
+            continue
+        if platform == "cuda" or "nvidia" in device.device_kind.lower():
+            break
+        device = None
+    if device is None:
         return None
     stats = device.memory_stats() or {}
     free = None
