@@ -16,6 +16,7 @@ import argparse
 import dataclasses
 import importlib
 import os
+import signal
 import sys
 import threading
 import zipfile
@@ -301,6 +302,7 @@ def _sweep_app(cfg: Any) -> None:
         print(f"taskpose-sweep: error: {e}", file=sys.stderr, flush=True)
         _exit_stalled(simulators)
     except (SweepInterrupted, KeyboardInterrupt) as e:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C: leave all the same
         what = e if isinstance(e, SweepInterrupted) else "interrupted before the sweep started"
         print(f"taskpose-sweep: {what}", file=sys.stderr, flush=True)
         _exit_now(simulators, EXIT_INTERRUPTED)

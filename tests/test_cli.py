@@ -1,5 +1,6 @@
 """Tests of the command-line edge: config validation, taskpose-score, and an end-to-end sweep."""
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -277,6 +278,9 @@ def test_ctrl_c_saves_the_finished_chunks_exits_130_and_a_rerun_completes_the_sa
     while _saved_chunks(tmp_path / "m.zarr") < 1 and time.monotonic() < deadline:
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGINT)
+    time.sleep(0.1)
+    with contextlib.suppress(ProcessLookupError):  # a second Ctrl-C while it saves changes nothing
+        os.killpg(proc.pid, signal.SIGINT)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err

@@ -21,9 +21,11 @@ and `success_rate` the fraction of draws that succeeded.
 """
 
 import collections
+import contextlib
 import dataclasses
 import math
 import os
+import signal
 import threading
 import time
 from collections.abc import Iterator, Mapping, Sequence
@@ -275,6 +277,19 @@ def _wait_codes(thunks: list, timeout: float | None) -> np.ndarray:
     return np.stack(codes)
 
 
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored inside (when called from the main thread, the only one that can)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _chunk_cells(amap: acceptance_map.AcceptanceMap, chunk: tuple[int, ...]) -> np.ndarray:
     slices = amap.chunk_slices(chunk)
     index = np.indices(tuple(s.stop - s.start for s in slices)).reshape(len(slices), -1)
@@ -456,9 +471,11 @@ def run_sweep(
             collect(*in_flight.popleft())
     except KeyboardInterrupt:
         # The batches in flight are dropped; every chunk they had not completed is recomputed
-        # on resume, every chunk completed before is written and flagged.
-        bar.close()
-        summarise()
+        # on resume, every chunk completed before is written and flagged. A second Ctrl-C (a
+        # user's, or `timeout`'s signal to the process group) must not cut the summary short.
+        with _sigint_ignored():
+            bar.close()
+            summarise()
         raise SweepInterrupted(grid.size - remaining + saved_cells, grid.size, amap.path) from None
     finally:
         bar.close()
