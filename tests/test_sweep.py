@@ -1,5 +1,6 @@
 """Tests of the sweep runner against an analytic fake simulator (and, when present, the native grasp)."""
 
+import contextlib
 import dataclasses
 import os
 import random
@@ -18,6 +19,7 @@ from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.outcomes import Outcome
 from taskpose_mjx.sim.sweep import (
     RandomizeConfig,
+    SweepInterrupted,
     SweepStalledError,
     majority_code,
     outcome_config,
@@ -387,3 +389,38 @@ def test_robustness_mode_writes_majority_code_and_success_rate(tmp_path):
     assert amap.attrs["randomize"]["draws"] == values
     with pytest.raises(acceptance_map.AcceptanceMapError, match="randomize"):
         sweep(tmp_path / "r.zarr")  # the nominal-only sweep has another config hash
+
+
+def test_ctrl_c_keeps_every_finished_chunk_and_the_summary_counts_saved_cells(tmp_path):
+    grid, store = tiny_grid(), tmp_path / "m.zarr"
+    sim = FakeSimulator(FakeConfig(sim=FakeSimConfig(batch_size=50, sleep=0.05)))
+    stop = threading.Event()
+
+    def interrupt_after_the_first_chunk() -> None:  # Ctrl-C, as the terminal sends it
+        while not stop.wait(0.01):
+            with contextlib.suppress(Exception):  # not created yet
+                if acceptance_map.open_acceptance(store).done_chunks().any():
+                    os.kill(os.getpid(), signal.SIGINT)
+                    return
+
+    watcher = threading.Thread(target=interrupt_after_the_first_chunk, daemon=True)
+    watcher.start()
+    try:
+        with pytest.raises(SweepInterrupted) as info:
+            run_sweep(store, grid, sim, progress=False)
+    finally:
+        stop.set()
+        watcher.join()
+    amap = acceptance_map.open_acceptance(store)
+    done = amap.done_chunks().ravel()
+    saved = int(done.sum()) * 1350  # chunks of 1350 cells, written in order
+    assert 0 < saved < grid.size and info.value.saved_cells == saved
+    assert str(info.value).startswith(f"interrupted: {saved} of {grid.size} cells are saved")
+    assert amap.attrs["summary"]["computed"] == saved
+    expected = reference(grid)
+    n = int(done.sum())
+    np.testing.assert_array_equal(amap.outcome[:n], expected[:n])
+    assert not amap.outcome[n:].any()  # nothing half written
+    summary, _ = sweep(store, cfg=sim.cfg)  # the same command resumes
+    assert summary.computed == grid.size - saved
+    np.testing.assert_array_equal(acceptance_map.open_acceptance(store).outcome[...], expected)

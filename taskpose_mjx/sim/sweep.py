@@ -47,6 +47,9 @@ EXECUTION_KEYS = frozenset({"batch_size", "workers"})
 # stalled. Compilation happens in `dispatch`, so this bounds simulation alone: an MJX jax batch of
 # 256 cells takes about 15 s on two CPU cores, a GPU batch seconds.
 DEFAULT_COLLECT_TIMEOUT_S = 600.0
+# After Ctrl-C, how long the runner still waits for the batches in flight to save what they
+# complete.
+INTERRUPT_GRACE_S = 5.0
 
 
 class SweepInterrupted(Exception):
@@ -409,12 +412,15 @@ def run_sweep(
         )
         return SweepStalledError(message, batch.index, first, chunk, saved)
 
-    def collect(batch: _Batch, thunks: list) -> None:
-        nonlocal computed, saved, saved_cells
+    writing = False  # whether a collect got past its wait (its batch must not be collected again)
+
+    def collect(batch: _Batch, thunks: list, timeout: float | None = collect_timeout_s) -> None:
+        nonlocal computed, saved, saved_cells, writing
         try:
-            codes = _wait_codes(thunks, collect_timeout_s)
+            codes = _wait_codes(thunks, timeout)
         except _Stalled as e:
             raise stalled(batch, e.draw) from None
+        writing = True
         if codes.shape != (draws, batch_size):
             raise ValueError(
                 f"simulators returned codes of shape {codes.shape[1:]}, not ({batch_size},)"
@@ -443,6 +449,11 @@ def run_sweep(
         computed += len(batch.flat)
         steps_per_s = computed * steps_per_cell / max(time.perf_counter() - start, 1e-9)
         bar.set_postfix_str(f"env-steps/s={steps_per_s:.3g}", refresh=False)
+        writing = False
+
+    def collect_next() -> None:
+        collect(*in_flight[0])
+        in_flight.popleft()  # only once collected: an interrupted collect stays in flight
 
     def summarise() -> SweepSummary:
         wall = time.perf_counter() - start
@@ -466,14 +477,24 @@ def run_sweep(
             errors = pad(grid.errors(batch.flat), batch_size)
             in_flight.append((batch, [sim.dispatch(errors) for sim in sims]))
             if len(in_flight) > 1:
-                collect(*in_flight.popleft())
+                collect_next()
         while in_flight:
-            collect(*in_flight.popleft())
+            collect_next()
     except KeyboardInterrupt:
-        # The batches in flight are dropped; every chunk they had not completed is recomputed
-        # on resume, every chunk completed before is written and flagged. A second Ctrl-C (a
-        # user's, or `timeout`'s signal to the process group) must not cut the summary short.
+        # Every chunk completed before is written and flagged. The batches in flight are kept
+        # if their codes come within INTERRUPT_GRACE_S (already simulated, or nearly), so that
+        # the chunks they complete are written too; the others are recomputed on resume. A
+        # second Ctrl-C (a user's, or `timeout`'s signal to the process group) changes nothing.
         with _sigint_ignored():
+            if writing:  # interrupted while writing: that batch's chunks are partly counted
+                in_flight.popleft()
+            deadline = time.monotonic() + INTERRUPT_GRACE_S
+            try:
+                while in_flight:
+                    collect(*in_flight[0], timeout=max(deadline - time.monotonic(), 1e-3))
+                    in_flight.popleft()
+            except SweepStalledError:
+                pass  # not within the grace: left for the resume
             bar.close()
             summarise()
         raise SweepInterrupted(grid.size - remaining + saved_cells, grid.size, amap.path) from None
