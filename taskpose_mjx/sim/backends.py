@@ -147,4 +147,4 @@ def describe(backend: str, impl: str) -> str:
         return f"MJX {impl}"
     if backend == "native":
         return "native MuJoCo"
-    return backend
+    return {"jax": "JAX"}.get(backend, backend)

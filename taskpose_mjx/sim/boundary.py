@@ -280,7 +280,8 @@ class PoolSimulator(_Batches):
     ):
         super().__init__(batch_size, steps_per_cell, config, metadata)
         self.workers = int(workers) or os.cpu_count() or 1
-        self.device = f"{self.workers} CPU workers ({os.cpu_count()} cores)"
+        plural = "s" if self.workers != 1 else ""
+        self.device = f"{self.workers} CPU worker{plural} ({os.cpu_count()} cores)"
         self._run = run
         self._prepare = prepare if prepare is not None else (lambda errors: (errors,))
         # spawn, not fork: the parent may have JAX's threads running.
