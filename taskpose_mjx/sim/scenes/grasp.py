@@ -28,7 +28,7 @@ _INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
     "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
 }
-_BACKENDS = ("mjx", "native")
+_BACKENDS = ("auto", "mjx", "native")
 _IMPLS = ("auto", "jax", "warp")
 
 
@@ -123,10 +123,13 @@ class SimConfig:
     """Physics options and how to run them.
 
     Attributes:
-        backend: `mjx` (vmapped JAX) or `native` (MuJoCo C over a process pool).
+        backend: `auto` (MJX warp on an NVIDIA GPU with MuJoCo Warp, else native; MJX whenever
+            `impl` names jax or warp), `mjx` (vmapped JAX) or `native` (MuJoCo C over a process
+            pool); decided where the simulator is made (`grasp.resolve_config`, `backends.py`).
         impl: MJX implementation: `auto` (warp on an NVIDIA GPU when mujoco_warp imports, else jax),
             `jax` or `warp`.
-        batch_size: errors per device call (MJX) or per pool dispatch (native).
+        batch_size: errors per device call (MJX) or per pool dispatch (native); 0 lets the
+            simulator choose (from the GPU's free memory, or the pool size).
         workers: native process pool size; 0 means one per CPU core.
         timestep: physics step (s).
         iterations: constraint solver iterations.
@@ -151,9 +154,9 @@ class SimConfig:
         njmax: constraint rows per environment allocated for impl=warp.
     """
 
-    backend: str = "mjx"
+    backend: str = "auto"
     impl: str = "auto"
-    batch_size: int = 1024
+    batch_size: int = 0
     workers: int = 0
     timestep: float = 0.004
     iterations: int = 20
@@ -188,11 +191,14 @@ class SimConfig:
                 raise ValueError(f"sim.{field} must be positive, got {getattr(self, field)}")
         if not self.tolerance >= 0:
             raise ValueError(f"sim.tolerance must be >= 0, got {self.tolerance}")
-        for field in ("batch_size", "iterations", "ls_iterations", "naconmax", "njmax"):
+        for field in ("iterations", "ls_iterations", "naconmax", "njmax"):
             if int(getattr(self, field)) < 1:
                 raise ValueError(f"sim.{field} must be at least 1, got {getattr(self, field)}")
-        if self.workers < 0:
-            raise ValueError(f"sim.workers must be >= 0, got {self.workers}")
+        for field in ("batch_size", "workers"):
+            if int(getattr(self, field)) < 0:
+                raise ValueError(
+                    f"sim.{field} must be >= 0 (0: automatic), got {getattr(self, field)}"
+                )
         for field in ("contact_dmin", "contact_dmax"):
             if not 0.0 < getattr(self, field) < 1.0:
                 raise ValueError(f"sim.{field} must lie in (0, 1), got {getattr(self, field)}")
