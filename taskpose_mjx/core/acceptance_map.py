@@ -17,6 +17,11 @@ Layout (one group per task, object, gripper and grid):
 
 Outcome codes: `taskpose_mjx.outcomes.Outcome` (0 not computed, 1 failure, 2 success, 3 unstable
 success, 4 invalid).
+
+Where: a local path (a shared filesystem for several machines), written durably (temp file,
+fsync, rename), or any fsspec URL zarr opens (`s3://`, `gs://`, `memory://`, ...), whose object
+puts are atomic per key; `file://` URLs are local paths. Several writers may fill one store at
+once when each owns whole shards (`open_shared`); one of them, or the launcher, creates it first.
 """
 
 import contextlib
@@ -104,6 +109,32 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
+def _is_url(path: str | os.PathLike) -> bool:
+    return "://" in str(path) and not str(path).startswith("file://")
+
+
+def _location(path: str | os.PathLike) -> Path | str:
+    """A local store's `Path`, or an fsspec URL as given (trailing slashes dropped)."""
+    text = os.fspath(path)
+    if text.startswith("file://"):
+        return Path(text.removeprefix("file://"))
+    return text.rstrip("/") if _is_url(text) else Path(text)
+
+
+def _url_fs(url: str):
+    import fsspec  # a dependency of zarr's FsspecStore
+
+    return fsspec.core.url_to_fs(url)
+
+
+def _zarr_store(location: Path | str, *, writable: bool):
+    if isinstance(location, str):
+        from zarr.storage import FsspecStore
+
+        return FsspecStore.from_url(location, read_only=not writable)
+    return _DurableLocalStore(location) if writable else LocalStore(location, read_only=True)
+
+
 class _DurableLocalStore(LocalStore):
     """A `LocalStore` whose writes are atomic and durable: temp file, fsync, rename, fsync dir.
 
@@ -137,8 +168,8 @@ class _DurableLocalStore(LocalStore):
         self._put_durable(key, value)
 
 
-def _open_group(path: Path, *, writable: bool) -> zarr.Group:
-    store = _DurableLocalStore(path) if writable else LocalStore(path, read_only=True)
+def _open_group(path: Path | str, *, writable: bool) -> zarr.Group:
+    store = _zarr_store(path, writable=writable)
     try:
         # The consolidated copy may lag behind attributes written since; read the source of truth.
         return zarr.open_group(store, mode="r+" if writable else "r", use_consolidated=False)
@@ -146,12 +177,12 @@ def _open_group(path: Path, *, writable: bool) -> zarr.Group:
         raise AcceptanceMapError(f"{path} is not an acceptance map (no Zarr v3 group): {e}") from e
 
 
-def _consolidate(path: Path) -> None:
+def _consolidate(path: Path | str) -> None:
     # Consolidated metadata lets xarray open the store without a fallback warning; zarr warns that
     # it is not yet part of the v3 spec, which is known and harmless here.
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        zarr.consolidate_metadata(_DurableLocalStore(path))
+        zarr.consolidate_metadata(_zarr_store(path, writable=True))
 
 
 @dataclasses.dataclass
@@ -159,12 +190,12 @@ class AcceptanceMap:
     """An opened acceptance map.
 
     Attributes:
-      path: the store directory.
+      path: the store directory, or its fsspec URL.
       group: the Zarr group.
       grid: the error grid the map was simulated on.
     """
 
-    path: Path
+    path: Path | str
     group: zarr.Group
     grid: ErrorGrid
 
@@ -198,6 +229,16 @@ class AcceptanceMap:
         done = self.done_chunks()
         cells = sum(_slice_cells(self.chunk_slices(c)) for c in zip(*np.nonzero(done), strict=True))
         return cells / self.grid.size
+
+    @property
+    def shards(self) -> tuple[int, ...]:
+        """The shard shape of `outcome` (one file per shard; one writer per shard)."""
+        return tuple(self.outcome.shards or self.outcome.chunks)
+
+    def shard_of(self, chunk_index: tuple[int, ...]) -> tuple[int, ...]:
+        """The index, on the translation shard grid, of the shard that holds a chunk."""
+        per = [s // c for s, c in zip(self.shards, self.chunks, strict=True)]
+        return tuple(int(i) // p for i, p in zip(chunk_index, per[:_LEADING], strict=True))
 
     def chunk_slices(self, chunk_index: tuple[int, ...]) -> tuple[slice, ...]:
         """The `outcome` slices of one chunk, given its index on the translation chunk grid."""
@@ -320,8 +361,10 @@ def _remove_partials(path: Path) -> None:
         p.unlink(missing_ok=True)
 
 
-def _build(path: Path, grid: ErrorGrid, attrs: Mapping, success_rate: bool) -> None:
-    group = zarr.open_group(_DurableLocalStore(path), mode="w-", zarr_format=3)
+def _build(
+    path: Path | str, grid: ErrorGrid, attrs: Mapping, success_rate: bool, mode: str = "w-"
+) -> None:
+    group = zarr.open_group(_zarr_store(path, writable=True), mode=mode, zarr_format=3)
     chunks = chunk_shape(grid)
     layout = {"shape": grid.shape, "chunks": chunks, "shards": shard_shape(grid)}
     group.create_array(
@@ -371,10 +414,12 @@ def create_or_resume(
 ) -> AcceptanceMap:
     """Creates a store, or opens an existing one for resuming when its config hash matches.
 
-    Creation is atomic: the store is built in a sibling temp directory and renamed into place.
+    Creation of a local store is atomic: it is built in a sibling temp directory and renamed into
+    place. A store at a URL is built in place with its attributes (the config hash) written last;
+    a creation that a crash interrupted (a group without attributes) is built again.
 
     Args:
-      path: the store directory.
+      path: the store directory, or an fsspec URL.
       grid: the error grid (part of the config that is hashed).
       config: the outcome-relevant, JSON-safe config; its hash identifies the store's contents.
       metadata: further JSON-safe attributes (task, object, gripper, `T_ot`, sim, ...).
@@ -388,10 +433,11 @@ def create_or_resume(
       AcceptanceMapError: when the path is a file or a directory that is not a store, the store is
         read-only, its schema is newer, or it was written with a different config hash.
     """
-    path = Path(path)
+    path = _location(path)
     digest = config_hash(config)
     if check_resumable(path, config):
-        _remove_partials(path)
+        if isinstance(path, Path):
+            _remove_partials(path)
         return _open(path, writable=True)
     attrs = {
         **dict(metadata),
@@ -402,6 +448,10 @@ def create_or_resume(
         "config_hash": digest,
         "versions": versions(),
     }
+    if isinstance(path, str):
+        _build(path, grid, attrs, success_rate, mode="w")
+        _consolidate(path)
+        return _open(path, writable=True)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.creating")
     try:
@@ -421,7 +471,7 @@ def check_resumable(path: str | os.PathLike, config: Mapping) -> bool:
     """Checks, without writing, that a sweep of `config` may create or resume the store at `path`.
 
     Args:
-      path: the store directory.
+      path: the store directory, or an fsspec URL.
       config: the outcome-relevant, JSON-safe config.
 
     Returns:
@@ -431,7 +481,14 @@ def check_resumable(path: str | os.PathLike, config: Mapping) -> bool:
       AcceptanceMapError: when the path is a file or a directory that is not a store, the store is
         read-only, its schema is newer, or it was written with a different config hash.
     """
-    path = Path(path)
+    path = _location(path)
+    if isinstance(path, str):
+        fs, root = _url_fs(path)
+        if not fs.exists(f"{root}/zarr.json"):
+            return False
+        if not dict(_open_group(path, writable=False).attrs):
+            return False  # a creation that was interrupted before its attributes
+        return _check_hash(path, config)
     if path.exists() and not path.is_dir():
         raise AcceptanceMapError(f"store path {path} is a file, not a Zarr store directory")
     if not path.is_dir() or not any(path.iterdir()):
@@ -439,6 +496,10 @@ def check_resumable(path: str | os.PathLike, config: Mapping) -> bool:
     if not (path / "zarr.json").exists():
         raise AcceptanceMapError(f"{path} exists and is not an acceptance map (no zarr.json)")
     _check_writable(path)
+    return _check_hash(path, config)
+
+
+def _check_hash(path: Path | str, config: Mapping) -> bool:
     attrs = open_acceptance(path).attrs
     old, digest = attrs.get("config_hash"), config_hash(config)
     if old != digest:
@@ -451,10 +512,33 @@ def check_resumable(path: str | os.PathLike, config: Mapping) -> bool:
     return True
 
 
-def _open(path: Path, *, writable: bool) -> AcceptanceMap:
-    if path.exists() and not path.is_dir():
+def open_shared(path: str | os.PathLike, config: Mapping) -> AcceptanceMap:
+    """Opens an existing store for one of several writers that each own whole shards.
+
+    Unlike `create_or_resume` it never creates the store and never removes temp files, which may
+    be other writers' writes in flight; whoever creates or resumes the store alone (the launcher)
+    clears those of a crashed run.
+
+    Args:
+      path: the store directory, or an fsspec URL.
+      config: the outcome-relevant, JSON-safe config; its hash must be the store's.
+
+    Returns:
+      The writable map.
+
+    Raises:
+      AcceptanceMapError: when no store is there, or it cannot be resumed with this config.
+    """
+    path = _location(path)
+    if not check_resumable(path, config):
+        raise AcceptanceMapError(f"no acceptance map at {path}; create it before its writers start")
+    return _open(path, writable=True)
+
+
+def _open(path: Path | str, *, writable: bool) -> AcceptanceMap:
+    if isinstance(path, Path) and path.exists() and not path.is_dir():
         raise AcceptanceMapError(f"store path {path} is a file, not a Zarr store directory")
-    if not path.exists():
+    if isinstance(path, Path) and not path.exists():
         raise AcceptanceMapError(f"no acceptance map at {path}")
     group = _open_group(path, writable=writable)
     attrs = dict(group.attrs)
@@ -476,7 +560,7 @@ def open_acceptance(path: str | os.PathLike) -> AcceptanceMap:
     """Opens an acceptance map for reading.
 
     Args:
-      path: the store directory.
+      path: the store directory, or an fsspec URL.
 
     Returns:
       The map; `.outcome` reads lazily from disk.
@@ -484,7 +568,7 @@ def open_acceptance(path: str | os.PathLike) -> AcceptanceMap:
     Raises:
       AcceptanceMapError: when the path does not hold an acceptance map or its schema is newer.
     """
-    return _open(Path(path), writable=False)
+    return _open(_location(path), writable=False)
 
 
 def iter_chunks(amap: AcceptanceMap) -> Iterator[tuple[int, ...]]:

@@ -4,7 +4,8 @@ Every task's simulator is one of two kinds, both following the `Simulator` proto
 runner, the experiments and the benchmarks talk to:
 
 - `VmapSimulator`: `jax.jit(jax.vmap(cell))` of a pure, unbatched `cell(model, error) -> code`
-  over fixed batches on JAX's default device (the MJX grasp rollout, the IK task's kinematics).
+  over fixed batches, each batch split over every local JAX device along a 1-D mesh (the MJX
+  grasp rollout, the IK task's kinematics). One device is the same code path with a mesh of one.
 - `PoolSimulator`: a process pool whose workers build their state once (`init(*args)`) and then
   simulate chunks of cells (`run(state, chunk) -> codes`) (the native MuJoCo grasp).
 
@@ -22,7 +23,7 @@ import functools
 import math
 import multiprocessing
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
@@ -114,8 +115,43 @@ class _Batches:
         pass
 
 
+BATCH_AXIS = "batch"
+PLACEMENTS = ("mesh", "per_device")
+
+
+def local_mesh(devices: Sequence[Any] | None = None) -> Any:
+    """A 1-D `jax.sharding.Mesh` over the batch axis of `devices` (default: every local device).
+
+    `CUDA_VISIBLE_DEVICES` (or XLA's host device count on the CPU) decides which devices a process
+    sees; a mesh of one device is the single-device case, not a separate path.
+    """
+    import jax
+
+    devices = list(jax.local_devices() if devices is None else devices)
+    return jax.sharding.Mesh(np.array(devices), (BATCH_AXIS,))
+
+
+def device_batch(batch_size: int, devices: int) -> int:
+    """The batch rounded up to a whole number of errors per device (padding costs a few cells)."""
+    return math.ceil(int(batch_size) / devices) * devices
+
+
 class VmapSimulator(_Batches):
-    """`jax.jit(jax.vmap(cell, in_axes=(None, 0)))` over fixed batches on the default device.
+    """`jax.jit(jax.vmap(cell, in_axes=(None, 0)))` over fixed batches on every local device.
+
+    Each batch is split along a 1-D device mesh (`local_mesh`): the model is replicated, the
+    errors are sharded, and every device runs the vmapped cell on its slice. `placement` says
+    how the slices reach the devices:
+
+    - `mesh`: one `jax.shard_map` call over the mesh; XLA places the slices and runs the
+      devices together. Inside `shard_map` every device runs its own local program, so a
+      custom call that XLA cannot partition (MuJoCo Warp's kernels) needs no sharding rule.
+    - `per_device`: one jitted call per device, fed round-robin with consecutive slices of
+      the batch, each on its own copy of the model; the fallback for a cell that cannot run
+      inside `shard_map`.
+
+    Both give the same codes as one device: each cell's computation does not depend on its
+    neighbours in the batch.
 
     Args:
         cell: pure and unbatched, `cell(model, error) -> code` with a (6,) float32 error and a
@@ -126,6 +162,15 @@ class VmapSimulator(_Batches):
         steps_per_cell: physics steps (or solver iterations) per cell.
         config: the task config, every choice resolved.
         metadata: JSON-safe store attributes.
+        devices: the devices to split each batch over; by default every local device.
+        placement: `mesh` or `per_device` (above).
+
+    Attributes:
+        batch_size: `batch_size` rounded up to a multiple of the device count.
+        mesh: the device mesh.
+
+    Raises:
+        ValueError: on an unknown placement.
     """
 
     def __init__(
@@ -137,27 +182,69 @@ class VmapSimulator(_Batches):
         steps_per_cell: int,
         config: Any,
         metadata: dict,
+        devices: Sequence[Any] | None = None,
+        placement: str = "mesh",
     ):
-        super().__init__(batch_size, steps_per_cell, config, metadata)
-        self._model = model
-        self._cells = _batched(cell)
+        import jax  # here, not at the top: pool workers import this module
+        from jax.sharding import NamedSharding, PartitionSpec
+
+        if placement not in PLACEMENTS:
+            raise ValueError(f"placement must be one of {PLACEMENTS}, got {placement!r}")
+        self.mesh = local_mesh(devices)
+        n = self.mesh.size
+        super().__init__(device_batch(batch_size, n), steps_per_cell, config, metadata)
+        self.placement = placement
+        if placement == "mesh":
+            self._sharding = NamedSharding(self.mesh, PartitionSpec(BATCH_AXIS))
+            self._models = [jax.device_put(model, NamedSharding(self.mesh, PartitionSpec()))]
+            self._cells = _sharded(cell, self.mesh)
+        else:
+            self._models = [jax.device_put(model, d) for d in self.mesh.devices.flat]
+            self._cells = _batched(cell)
 
     def dispatch(self, errors: np.ndarray) -> Thunk:
-        """Starts (batch_size, 6) errors on the device; the thunk blocks and gives uint8 codes."""
-        import jax.numpy as jp
+        """Starts (batch_size, 6) errors on the devices; the thunk blocks and gives uint8 codes."""
+        import jax
 
-        errors = check_batch(errors, self.batch_size)
-        codes = self._cells(self._model, jp.asarray(errors, jp.float32))
-        return lambda: np.asarray(codes, np.uint8)
+        errors = np.asarray(check_batch(errors, self.batch_size), np.float32)
+        if self.placement == "mesh":
+            codes = [self._cells(self._models[0], jax.device_put(errors, self._sharding))]
+        else:
+            # Every device's call is started before any result is awaited.
+            parts = np.split(errors, len(self._models))
+            codes = [
+                self._cells(m, jax.device_put(part, m_device))
+                for m, part, m_device in zip(
+                    self._models, parts, self.mesh.devices.flat, strict=True
+                )
+            ]
+        return lambda: np.concatenate([np.asarray(c, np.uint8) for c in codes])
 
 
 @functools.cache
 def _batched(cell: Callable[[Any, Any], Any]) -> Callable[[Any, Any], Any]:
     # One jitted function per cell function: simulators of the same task (other objects, other
     # draws) reuse its compilations wherever their models' static fields agree.
-    import jax  # here, not at the top: pool workers import this module
+    import jax
 
     return jax.jit(jax.vmap(cell, in_axes=(None, 0)))
+
+
+@functools.cache
+def _sharded(cell: Callable[[Any, Any], Any], mesh: Any) -> Callable[[Any, Any], Any]:
+    # The vmapped cell on each device's slice of the batch; the model replicated. The replication
+    # check is off: a custom call (MuJoCo Warp) has no rule for it, and the cell never mixes
+    # cells of the batch.
+    import jax
+    from jax.sharding import PartitionSpec
+
+    local = jax.vmap(cell, in_axes=(None, 0))
+    spec = PartitionSpec(BATCH_AXIS)
+    return jax.jit(
+        jax.shard_map(
+            local, mesh=mesh, in_specs=(PartitionSpec(), spec), out_specs=spec, check_vma=False
+        )
+    )
 
 
 _WORKER_STATE: Any = None  # what `init` built in this pool process

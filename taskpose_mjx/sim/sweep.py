@@ -5,7 +5,11 @@ exactly `simulator.batch_size` errors (the last one padded, so a jitted rollout 
 batch is always in flight while the host prepares the next and writes the chunks the previous batch
 completed; a chunk is written, then flagged done, as soon as its last cell is known. Resuming skips
 flagged chunks. The simulator's `dispatch` is the batch boundary (`boundary.py`): where
-`jit(vmap(rollout))` (MJX) or the process pool (native) runs.
+`jit(vmap(rollout))` (MJX, split over the local devices) or the process pool (native) runs.
+
+Work units: given `shards`, a run simulates only the chunks of those shards of a store that
+already exists, so that several runs (the Ray launcher's tasks, `sim/launchers/ray.py`) fill one
+store at once, each owning whole shard files.
 
 Robustness mode: given K simulators (the nominal physics and K - 1 seeded draws of friction, mass and
 finger force, `physics_draws`), every batch goes to all K; the map's `outcome` gets the majority code
@@ -17,7 +21,7 @@ import dataclasses
 import math
 import os
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Collection, Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -181,6 +185,36 @@ def outcome_config(
     return out
 
 
+def create_store(
+    store: str | os.PathLike,
+    grid: ErrorGrid,
+    sims: Sequence[Simulator],
+    randomize: RandomizeConfig | None = None,
+) -> acceptance_map.AcceptanceMap:
+    """Creates the store a sweep of these simulators writes, or opens it for resuming.
+
+    Args:
+      store: the store directory or URL.
+      grid: the error grid.
+      sims: the simulators, one per physics draw (nominal first); their first's `config` and
+        `metadata()` describe the store.
+      randomize: the physics draws, when active.
+
+    Raises:
+      acceptance_map.AcceptanceMapError: when the store cannot be created or resumed.
+    """
+    draws = len(sims)
+    task_config = sims[0].config
+    metadata = dict(sims[0].metadata())
+    if draws > 1:
+        metadata["randomize"] = {
+            **dataclasses.asdict(randomize),
+            "draws": physics_draws(task_config, randomize)[1],
+        }
+    config = outcome_config(grid, task_config, randomize)
+    return acceptance_map.create_or_resume(store, grid, config, metadata, draws > 1)
+
+
 @dataclasses.dataclass
 class _Batch:
     flat: np.ndarray  # flat cell indices, at most batch_size of them
@@ -223,6 +257,7 @@ def run_sweep(
     *,
     randomize: RandomizeConfig | None = None,
     progress: bool = True,
+    shards: Collection[tuple[int, ...]] | None = None,
 ) -> SweepSummary:
     """Simulates every cell of `grid` not yet in the store and writes the outcome codes.
 
@@ -234,9 +269,13 @@ def run_sweep(
         covers the (first) simulator's `config` without execution settings.
       randomize: the physics draws the simulators were built from (robustness mode).
       progress: whether to show a tqdm bar (cells done, cells/s, env-steps/s) on stderr.
+      shards: simulate only these shards (indices on the translation shard grid,
+        `AcceptanceMap.shard_of`) of an existing store, beside other writers of other shards;
+        the summary is then not stored (the whole run's is the launcher's to write).
 
     Returns:
-      The summary, also stored as the map's `summary` attribute when this run simulated cells.
+      The summary, also stored as the map's `summary` attribute when this run simulated cells
+      (of the whole grid when `shards` is None).
 
     Raises:
       acceptance_map.AcceptanceMapError: when the store cannot be created or resumed.
@@ -251,31 +290,26 @@ def run_sweep(
     batch_size = int(sims[0].batch_size)
     if any(int(s.batch_size) != batch_size for s in sims):
         raise ValueError(f"simulators disagree on the batch size: {[s.batch_size for s in sims]}")
-    task_config = sims[0].config
-    metadata = dict(sims[0].metadata())
-    if draws > 1:
-        metadata["randomize"] = {
-            **dataclasses.asdict(randomize),
-            "draws": physics_draws(task_config, randomize)[1],
-        }
-    amap = acceptance_map.create_or_resume(
-        store,
-        grid,
-        outcome_config(grid, task_config, randomize),
-        metadata,
-        success_rate=draws > 1,
-    )
+    if shards is None:
+        amap = create_store(store, grid, sims, randomize)
+    else:
+        amap = acceptance_map.open_shared(store, outcome_config(grid, sims[0].config, randomize))
+        shards = {tuple(int(i) for i in s) for s in shards}
     done = amap.done_chunks()
-    todo = [c for c in acceptance_map.iter_chunks(amap) if not done[c]]
+    todo = [
+        c
+        for c in acceptance_map.iter_chunks(amap)
+        if not done[c] and (shards is None or amap.shard_of(c) in shards)
+    ]
     remaining = sum(math.prod(s.stop - s.start for s in amap.chunk_slices(c)) for c in todo)
     steps_per_cell = sum(int(s.steps_per_cell) for s in sims)
     bar = tqdm(
-        total=grid.size,
-        initial=grid.size - remaining,
+        total=remaining if shards is not None else grid.size,
+        initial=0 if shards is not None else grid.size - remaining,
         unit="cell",
         disable=not progress,
         dynamic_ncols=True,
-        desc=str(amap.path.name),
+        desc=os.path.basename(str(amap.path)),
     )
     buffers: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
     filled: collections.Counter = collections.Counter()
@@ -332,6 +366,7 @@ def run_sweep(
         cells_per_s=computed / wall,
         env_steps_per_s=computed * steps_per_cell / wall,
     )
-    if computed:  # a run that found the map complete keeps the summary of the run that finished it
+    # A run that found the map complete keeps the summary of the run that finished it.
+    if computed and shards is None:
         amap.update_attrs(summary=dataclasses.asdict(summary))
     return summary

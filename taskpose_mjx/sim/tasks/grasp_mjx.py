@@ -163,7 +163,7 @@ def _cell(model: tuple[mjx.Model, RolloutParams], error: jax.Array) -> jax.Array
 
 
 def make_simulator(cfg: GraspConfig, obj: objects.ObjectModel) -> boundary.VmapSimulator:
-    """`jax.jit(jax.vmap(rollout))` over batches of `cfg.sim.batch_size` on the default device.
+    """`jax.jit(jax.vmap(rollout))` over batches of `cfg.sim.batch_size`, split over the local devices.
 
     Args:
         cfg: the grasp config, `sim.backend` mjx and `sim.impl` resolved (`grasp.resolve_config`).
@@ -171,7 +171,10 @@ def make_simulator(cfg: GraspConfig, obj: objects.ObjectModel) -> boundary.VmapS
     """
     m = build_model(obj, cfg.gripper, cfg.sim)
     impl = cfg.sim.impl
-    params = grasp.rollout_params(cfg, m, obj.T_og, impl, cfg.sim.batch_size)
+    # Each device simulates its slice of the batch: warp allocates contacts for that many worlds.
+    devices = len(jax.local_devices())
+    per_device = boundary.device_batch(cfg.sim.batch_size, devices) // devices
+    params = grasp.rollout_params(cfg, m, obj.T_og, impl, per_device)
     return boundary.VmapSimulator(
         _cell,
         (mjx.put_model(m, impl=impl), device_params(params)),

@@ -303,7 +303,7 @@ def metadata(cfg: IkConfig, m: mujoco.MjModel, params: IkParams) -> dict:
 
 
 def make_simulator(cfg: IkConfig) -> boundary.VmapSimulator:
-    """`jax.jit(jax.vmap(rollout))` over batches of `cfg.sim.batch_size` on the default device.
+    """`jax.jit(jax.vmap(rollout))` over batches of `cfg.sim.batch_size`, split over the local devices.
 
     `steps_per_cell` counts DLS iterations times restarts (each a forward-kinematics pass).
     """
