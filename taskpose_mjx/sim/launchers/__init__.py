@@ -1,0 +1,1 @@
+"""Launchers: one sweep spread over many processes or machines by an existing distributed engine."""
