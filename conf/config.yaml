@@ -2,6 +2,7 @@
 #   taskpose-sweep                                   # grasp of the cracker box on the grasp grid
 #   taskpose-sweep grid=quickstart sim=native        # a small grid on CPU cores
 #   taskpose-sweep -m object=cracker_box,mug         # one store per object
+#   taskpose-sweep launcher=ray                       # one store, many workers (conf/launcher/)
 # Re-running the same command resumes; `store=PATH` picks another store.
 defaults:
   - task: grasp
@@ -9,6 +10,7 @@ defaults:
   - gripper: 2f85
   - grid: ${task}  # the grid group holds one default grid per task
   - sim: ${task}  # the task's own simulation node: sim/grasp.yaml (MJX), sim/ik.yaml
+  - launcher: local  # local (this process, every local device), ray, slurm (Hydra submitit)
   - override hydra/job_logging: stdout  # log to the terminal, never a file in the cwd
   - _self_
 

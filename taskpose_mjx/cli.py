@@ -27,8 +27,9 @@ from taskpose_mjx.sim.sweep import RandomizeConfig, physics_draws
 
 TASK_KEYS = ("task", "object", "gripper", "sim")
 GRID_KEYS = ("t_limits", "t_step", "r_limits", "r_step")
-SWEEP_KEYS = frozenset({*TASK_KEYS, "grid", "store", "progress"})
+SWEEP_KEYS = frozenset({*TASK_KEYS, "grid", "store", "progress", "launcher"})
 RENDER_KEYS = frozenset({*SWEEP_KEYS, "error", "out_dir", "width", "height"})
+LAUNCHERS = ("local", "ray")
 EXIT_BAD_CONFIG = 2
 
 
@@ -44,19 +45,21 @@ class SweepJob:
       task: the task (`tasks.get(name)`), providing `make_simulator`.
       task_config: its frozen config.
       grid: the error grid.
-      store: the store path.
+      store: the store path, or an fsspec URL (kept as given).
       progress: whether to show a progress bar.
       randomize: the physics draws (`sim.randomize`).
       draw_configs: the task config of each draw, the nominal one first (one when not randomised).
+      launcher: None to sweep in this process, or the Ray launcher's config (`launcher=ray`).
     """
 
     task: tasks.Task
     task_config: Any
     grid: ErrorGrid
-    store: Path
+    store: Path | str
     progress: bool
     randomize: RandomizeConfig
     draw_configs: list
+    launcher: Any = None
 
 
 def grid_from_dict(d: Mapping) -> ErrorGrid:
@@ -112,7 +115,7 @@ def _task_config(d: Mapping, task_name: str) -> tuple[tasks.Task, Any]:
 
 def _check_keys(d: Mapping, allowed: frozenset) -> None:
     unknown = sorted(set(d) - allowed)
-    missing = sorted(allowed - set(d) - {"progress"})
+    missing = sorted(allowed - set(d) - {"progress", "launcher"})
     if unknown or missing:
         raise ConfigError(f"config: unknown top-level keys {unknown}, missing {missing}")
 
@@ -141,7 +144,32 @@ def sweep_job(d: Mapping, task_name: str) -> SweepJob:
     except ValueError as e:
         raise ConfigError(str(e)) from None
     progress = bool(d.get("progress", True))
-    return SweepJob(task, task_config, grid, Path(d["store"]), progress, randomize, configs)
+    store = str(d["store"]) if "://" in str(d["store"]) else Path(d["store"])
+    launcher = launcher_config(d.get("launcher") or {"name": "local"})
+    return SweepJob(task, task_config, grid, store, progress, randomize, configs, launcher)
+
+
+def launcher_config(d: Mapping) -> Any:
+    """The `launcher` node: None for `local`, a `RayConfig` for `ray`.
+
+    Raises:
+      ConfigError: on an unknown launcher name or key.
+    """
+    d = dict(d)
+    name = d.pop("name", None)
+    if name not in LAUNCHERS:
+        raise ConfigError(f"launcher.name must be one of {LAUNCHERS}, got {name!r}")
+    if name == "local":
+        if d:
+            raise ConfigError(f"launcher=local takes no keys, got {sorted(d)}")
+        return None
+    from taskpose_mjx.config import from_dict
+    from taskpose_mjx.sim.launchers.ray import RayConfig  # Ray itself is imported when it runs
+
+    try:
+        return from_dict(RayConfig, d, "launcher")
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
 
 
 def _fail(prog: str, e: Exception) -> None:
@@ -168,11 +196,16 @@ def _sweep_app(cfg: Any) -> None:
 
     try:
         job = sweep_job(*_resolved(cfg))
-        # Refuse a store that cannot be resumed before a simulator is built or compiled.
-        config = outcome_config(job.grid, job.task.resolve_config(job.task_config), job.randomize)
-        resuming = check_resumable(job.store, config)
+        if job.launcher is None:
+            # Refuse a store that cannot be resumed before a simulator is built or compiled.
+            task_config = job.task.resolve_config(job.task_config)
+            resuming = check_resumable(
+                job.store, outcome_config(job.grid, task_config, job.randomize)
+            )
     except Exception as e:  # noqa: BLE001 - any config failure becomes the one-line message
         _fail("taskpose-sweep", e)
+    if job.launcher is not None:
+        return _launch_ray(job)
     if resuming and open_acceptance(job.store).complete == 1.0:
         print(f"{job.store}: complete, nothing to simulate ({job.grid.size} cells)")
         return
@@ -192,6 +225,36 @@ def _sweep_app(cfg: Any) -> None:
     finally:
         for simulator in simulators:
             simulator.close()
+    print(f"{job.store}: {summary.line()}")
+
+
+def _launch_ray(job: SweepJob) -> None:
+    # The run-time choices are resolved on a worker (not here), and so is the store's hash
+    # checked: the machine that launches need not be like the ones that simulate.
+    from taskpose_mjx.core.acceptance_map import AcceptanceMapError
+    from taskpose_mjx.sim.launchers import ray as ray_launcher
+
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        _fail(
+            "taskpose-sweep", ConfigError('launcher=ray needs Ray: pip install "taskpose_mjx[ray]"')
+        )
+    try:
+        summary = ray_launcher.run(
+            job.store,
+            job.grid,
+            job.task,
+            job.draw_configs,
+            randomize=job.randomize,
+            launcher=job.launcher,
+            progress=job.progress,
+        )
+    except AcceptanceMapError as e:
+        _fail("taskpose-sweep", e)
+    except ray_launcher.LauncherError as e:
+        print(f"taskpose-sweep: {e}", file=sys.stderr)
+        sys.exit(1)
     print(f"{job.store}: {summary.line()}")
 
 

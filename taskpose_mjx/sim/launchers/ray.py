@@ -233,7 +233,12 @@ def _launch(ray, store, grid, task, configs, randomize, launcher, progress, star
     placement = {"num_gpus": 1, "max_calls": 0} if gpus else {"num_cpus": launcher.cpus_per_unit}
     cpus = None if gpus else launcher.cpus_per_unit
     prepare = ray.remote(_prepare).options(**placement, max_retries=launcher.max_retries)
-    configs, steps = ray.get(prepare.remote(store, grid, task, configs, randomize, cpus))
+    try:
+        configs, steps = ray.get(prepare.remote(store, grid, task, configs, randomize, cpus))
+    except ray.exceptions.RayTaskError as e:
+        if isinstance(e.cause, acceptance_map.AcceptanceMapError):
+            raise e.cause from None  # e.g. a store written with another config: its own message
+        raise
     amap = acceptance_map.open_acceptance(store)
     units = work_units(amap, launcher.shards_per_unit)
     cells = {i: _cells(amap, unit) for i, unit in enumerate(units)}
@@ -260,7 +265,7 @@ def _launch(ray, store, grid, task, configs, randomize, launcher, progress, star
             i = refs[ready[0]]
             try:
                 computed += ray.get(ready[0])
-            except (ray.exceptions.RayError, acceptance_map.AcceptanceMapError) as e:
+            except ray.exceptions.RayError as e:
                 failed.append((units[i], e))
             bar.update(cells[i])
     finally:
