@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import jax
+import jax.numpy as jp
 import numpy as np
 
 from taskpose_mjx.core.grid import ErrorGrid
@@ -33,8 +34,6 @@ def simulator(task: str, placement: str) -> boundary.VmapSimulator:
     if task == "reach":
         sys.path.insert(0, str(Path(__file__).parent))
         import test_tasks
-
-        import jax.numpy as jp
 
         cfg = test_tasks.ToyConfig(sim=test_tasks.ToySimConfig(batch_size=24))
         model = {"radius": jp.asarray(cfg.task.radius), "turn": jp.asarray(cfg.task.turn)}
