@@ -395,7 +395,7 @@ def score_main(argv: list[str] | None = None) -> None:
         prog="taskpose-score",
         description="Print P(success) of a pose distribution against an acceptance map.",
     )
-    parser.add_argument("store", type=Path, help="acceptance map (Zarr store directory)")
+    parser.add_argument("store", help="acceptance map (Zarr store directory or fsspec URL)")
     parser.add_argument(
         "dist",
         type=Path,
