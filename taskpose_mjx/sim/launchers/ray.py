@@ -159,7 +159,7 @@ def _run_unit(
     return summary.computed
 
 
-_SIMULATORS: dict = {}  # per worker process: a GPU worker keeps its compiled simulator
+_SIMULATORS: dict = {}  # per worker process, for the units it runs after the first
 
 
 def _cached_simulators(task: tasks.Task, configs: tuple, cpus: int | None) -> list:
@@ -228,9 +228,11 @@ def _is_local(store: str | os.PathLike) -> bool:
 
 def _launch(ray, store, grid, task, configs, randomize, launcher, progress, start) -> SweepSummary:
     gpus = ray.cluster_resources().get("GPU", 0) > 0
-    # A GPU worker keeps its compiled simulator between units (Ray ends a GPU task's worker after
-    # one call by default).
-    placement = {"num_gpus": 1, "max_calls": 0} if gpus else {"num_cpus": launcher.cpus_per_unit}
+    # Ray ends a GPU task's worker after each task (its default), so that no worker keeps a CUDA
+    # context on a GPU that Ray has since given to another task; a GPU unit therefore compiles
+    # its simulator afresh (JAX_COMPILATION_CACHE_DIR on a shared path makes that a cache read).
+    # A CPU worker lives on and keeps its simulator (the native pool) for the next unit.
+    placement = {"num_gpus": 1} if gpus else {"num_cpus": launcher.cpus_per_unit}
     cpus = None if gpus else launcher.cpus_per_unit
     prepare = ray.remote(_prepare).options(**placement, max_retries=launcher.max_retries)
     try:
