@@ -76,19 +76,19 @@ def test_layout_gives_several_chunks_per_shard(tmp_path):
     assert ray_launcher.work_units(amap) == []
     amap.done[1, 2, 0] = 0
     assert ray_launcher.work_units(amap) == [[(1, 0, 0)]]
+    amap.done[0, 0, 0] = amap.done[2, 4, 0] = 0
+    assert ray_launcher.work_units(amap, shards_per_unit=2) == [[(0, 0, 0), (1, 0, 0)], [(2, 0, 0)]]
 
 
-def test_killed_worker_then_rerun_gives_the_single_process_bytes(tmp_path, cluster):
-    g = grid()
-    single = tmp_path / "single.zarr"
-    run_sweep(single, g, FakeSimulator(FakeConfig()), progress=False)
-    store = tmp_path / "ray.zarr"
-    no_retry = ray_launcher.RayConfig(max_retries=0)
+def _launch_and_kill_one_worker(store: Path, launcher: ray_launcher.RayConfig) -> dict:
+    """Runs the launcher in a thread and SIGKILLs one worker mid-run; returns its result."""
     result: dict = {}
 
     def launch():
         try:
-            ray_launcher.run(store, g, FAKE, [SLOW], launcher=no_retry, progress=False)
+            result["summary"] = ray_launcher.run(
+                store, grid(), FAKE, [SLOW], launcher=launcher, progress=False
+            )
         except ray_launcher.LauncherError as e:
             result["error"] = e
 
@@ -106,6 +106,15 @@ def test_killed_worker_then_rerun_gives_the_single_process_bytes(tmp_path, clust
     assert len(workers) == 2, "two units run at once on a 2-CPU cluster"
     os.kill(min(workers, key=lambda w: w.create_time()).pid, signal.SIGKILL)
     thread.join(timeout=300)
+    return result
+
+
+def test_killed_worker_then_rerun_gives_the_single_process_bytes(tmp_path, cluster):
+    g = grid()
+    single = tmp_path / "single.zarr"
+    run_sweep(single, g, FakeSimulator(FakeConfig()), progress=False)
+    store = tmp_path / "ray.zarr"
+    result = _launch_and_kill_one_worker(store, ray_launcher.RayConfig(max_retries=0))
     assert "re-run the same command" in str(result.get("error"))
     partial = acceptance_map.open_acceptance(store)
     assert 0 < partial.complete < 1
@@ -118,3 +127,14 @@ def test_killed_worker_then_rerun_gives_the_single_process_bytes(tmp_path, clust
     assert resumed.attrs["summary"]["computed"] < g.size  # it filled only what was missing
     assert len(store_bytes(single)) > 10 and store_bytes(store) == store_bytes(single)
     assert not list(store.rglob("*.partial"))
+
+
+# A second launch of the 16,200-cell fake sweep: 40-80 s on two loaded cores.
+@pytest.mark.slow
+def test_ray_retries_a_killed_worker_unit_itself(tmp_path, cluster):
+    single = tmp_path / "single.zarr"
+    run_sweep(single, grid(), FakeSimulator(FakeConfig()), progress=False)
+    store = tmp_path / "ray.zarr"
+    result = _launch_and_kill_one_worker(store, ray_launcher.RayConfig(max_retries=1))
+    assert "error" not in result and result["summary"].not_computed == 0
+    assert store_bytes(store) == store_bytes(single)
