@@ -9,7 +9,7 @@ that a table row says both how fast and whether the bytes equal the one-device r
     # first k of CUDA_VISIBLE_DEVICES.
     python benchmarks/scaleout.py devices --platform cpu --counts 1,2,3,4 --out cpu.json
     python benchmarks/scaleout.py devices --platform gpu --counts 1,2,4,8 --impl warp \\
-        --grid default --batch-size 32768 --out gpu_multi.json
+        --grid default --batch-size 32768 --batch-per-device --out gpu_multi.json
     # one GPU: the sharded path (a mesh of one device) against the unsharded jit(vmap)
     python benchmarks/scaleout.py one-gpu --impl warp --grid default --batch-size 32768 --out one.json
     # Ray: a local cluster of 1..N CPU workers (the native backend), against the process pool
@@ -140,6 +140,7 @@ def child(args) -> dict:
 
 def run_child(args, devices: int, path: str) -> dict:
     env = dict(os.environ)
+    batch = args.batch_size * (devices if args.batch_per_device else 1)
     if args.platform == "cpu":
         flags = [f for f in env.get("XLA_FLAGS", "").split() if "device_count" not in f]
         env["XLA_FLAGS"] = " ".join([*flags, f"--xla_force_host_platform_device_count={devices}"])
@@ -147,8 +148,9 @@ def run_child(args, devices: int, path: str) -> dict:
     else:
         env["CUDA_VISIBLE_DEVICES"] = ",".join(str(i) for i in range(devices))
     command = [sys.executable, __file__, "_child", "--path", path]
-    for key in ("object", "impl", "grid", "batch_size"):
-        command += [f"--{key.replace('_', '-')}", str(getattr(args, key))]
+    for key in ("object", "impl", "grid"):
+        command += [f"--{key}", str(getattr(args, key))]
+    command += ["--batch-size", str(batch)]
     out = subprocess.run(command, env=env, capture_output=True, text=True)
     if out.returncode:
         return {"path": path, "devices": devices, "error": out.stderr[-2000:]}
@@ -221,6 +223,11 @@ def main() -> None:
     parser.add_argument("--impl", default="jax", help="jax, warp or auto (MJX modes)")
     parser.add_argument("--grid", choices=sorted(GRIDS), default=None)
     parser.add_argument("--batch-size", type=int, default=None)
+    parser.add_argument(
+        "--batch-per-device",
+        action="store_true",
+        help="--batch-size is per device: k devices sweep batches of k times it (weak scaling)",
+    )
     parser.add_argument("--path", default="mesh", choices=["mesh", "per_device", "unsharded"])
     args = parser.parse_args()
     if args.mode == "_child":
@@ -246,6 +253,7 @@ def main() -> None:
         "grid_shape": list(GRIDS[args.grid].shape),
         "object": args.object,
         "batch_size": args.batch_size,
+        "batch_per_device": args.batch_per_device,
         "host": platform.node(),
         "cpus": os.cpu_count(),
         "load_start": load,

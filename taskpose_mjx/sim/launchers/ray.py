@@ -23,6 +23,7 @@ import dataclasses
 import math
 import os
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -241,6 +242,11 @@ def _launch(ray, store, grid, task, configs, randomize, launcher, progress, star
         if isinstance(e.cause, acceptance_map.AcceptanceMapError):
             raise e.cause from None  # e.g. a store written with another config: its own message
         raise
+    if not gpus and getattr(getattr(configs[0], "sim", None), "backend", None) == "mjx":
+        warnings.warn(
+            "the Ray cluster has no GPU: MJX runs on CPU workers; sim=native is the fast path there",
+            stacklevel=2,
+        )
     amap = acceptance_map.open_acceptance(store)
     units = work_units(amap, launcher.shards_per_unit)
     cells = {i: _cells(amap, unit) for i, unit in enumerate(units)}
