@@ -232,9 +232,10 @@ def _batched(cell: Callable[[Any, Any], Any]) -> Callable[[Any, Any], Any]:
 
 @functools.cache
 def _sharded(cell: Callable[[Any, Any], Any], mesh: Any) -> Callable[[Any, Any], Any]:
-    # The vmapped cell on each device's slice of the batch; the model replicated. The replication
-    # check is off: a custom call (MuJoCo Warp) has no rule for it, and the cell never mixes
-    # cells of the batch.
+    # The vmapped cell on each device's slice of the batch; the model replicated. The varying-axis
+    # check is off: MuJoCo Warp's FFI calls return values without varying-axis types, which the
+    # check refuses inside the rollout's scan (google-deepmind/mujoco#3426), and the cell never
+    # mixes cells of the batch, so there is nothing for it to find.
     import jax
     from jax.sharding import PartitionSpec
 
