@@ -14,6 +14,9 @@ that a table row says both how fast and whether the bytes equal the one-device r
     python benchmarks/scaleout.py one-gpu --impl warp --grid default --batch-size 32768 --out one.json
     # Ray: a local cluster of 1..N CPU workers (the native backend), against the process pool
     python benchmarks/scaleout.py ray --workers 1,2 --out ray.json
+    # the host's share: the runner and the store with an instant simulator (no physics), the
+    # ceiling of one sweep process however many devices feed it
+    python benchmarks/scaleout.py host --grid default --batch-size 32768 --out host.json
 
 Grids: `tiny` (27 cells around the grasp), `slice` (the default grid's tx in ±2 cm, ty = tz = 0,
 rx and ry in ±15°, all rz: 1,080 cells, 5 shards), `default` (666,792 cells).
@@ -159,6 +162,36 @@ def run_child(args, devices: int, path: str) -> dict:
     return row
 
 
+class Instant:
+    """A simulator without physics: codes from the errors at once (the host's share alone)."""
+
+    def __init__(self, batch_size: int):
+        self.batch_size, self.steps_per_cell, self.config = batch_size, 1, {"task": "instant"}
+
+    def dispatch(self, errors):
+        codes = np.where(np.abs(errors[:, 5]) < 0.5, 2, 1).astype(np.uint8)
+        return lambda: codes
+
+    def metadata(self):
+        return {"task": {"name": "instant"}}
+
+    def close(self):
+        pass
+
+
+def host_rows(args) -> list[dict]:
+    """`run_sweep` with the instant simulator: wall and CPU time of the runner and the store."""
+    from taskpose_mjx.sim.sweep import run_sweep
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cpu = time.process_time()
+        summary = run_sweep(
+            Path(tmp) / "m.zarr", GRIDS[args.grid], Instant(args.batch_size), progress=False
+        )
+        row = _row("host", 1, 0.0, summary, Path(tmp) / "m.zarr")
+    return [{**row, "cpu_s": time.process_time() - cpu}]
+
+
 def ray_rows(args) -> list[dict]:
     """Ray with 1..N local CPU workers (native, one core each) against the process pool."""
     import ray
@@ -214,7 +247,7 @@ def _row(path: str, workers: int, warm: float, summary, store: Path) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("mode", choices=["devices", "one-gpu", "ray", "_child"])
+    parser.add_argument("mode", choices=["devices", "one-gpu", "ray", "host", "_child"])
     parser.add_argument("--out", type=Path)
     parser.add_argument("--platform", choices=["cpu", "gpu"], default="cpu")
     parser.add_argument("--counts", default="1,2,4", help="device counts (devices mode)")
@@ -237,6 +270,9 @@ def main() -> None:
     if args.mode == "ray":
         args.grid, args.batch_size = args.grid or "slice", args.batch_size or 24
         rows = ray_rows(args)
+    elif args.mode == "host":
+        args.grid, args.batch_size = args.grid or "default", args.batch_size or 32768
+        rows = host_rows(args)
     else:
         args.grid, args.batch_size = args.grid or "tiny", args.batch_size or 8
         if args.mode == "one-gpu":
