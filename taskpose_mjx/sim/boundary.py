@@ -148,7 +148,8 @@ class VmapSimulator(_Batches):
       custom call that XLA cannot partition (MuJoCo Warp's kernels) needs no sharding rule.
     - `per_device`: one jitted call per device, fed round-robin with consecutive slices of
       the batch, each on its own copy of the model; the fallback for a cell that cannot run
-      inside `shard_map`.
+      inside `shard_map`. JAX compiles it once per device (an executable is bound to its
+      device): four CPU devices took four times the mesh's compile time.
 
     Both give the same codes as one device: each cell's computation does not depend on its
     neighbours in the batch.
