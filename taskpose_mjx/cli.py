@@ -40,9 +40,10 @@ if TYPE_CHECKING:
 
 TASK_KEYS = ("task", "object", "gripper", "sim")
 GRID_KEYS = ("t_limits", "t_step", "r_limits", "r_step")
-SWEEP_KEYS = frozenset({*TASK_KEYS, "grid", "store", "progress", "collect_timeout_s"})
-OPTIONAL_KEYS = frozenset({"progress", "collect_timeout_s"})
+SWEEP_KEYS = frozenset({*TASK_KEYS, "grid", "store", "progress", "collect_timeout_s", "launcher"})
+OPTIONAL_KEYS = frozenset({"progress", "collect_timeout_s", "launcher"})
 RENDER_KEYS = frozenset({*SWEEP_KEYS, "error", "out_dir", "width", "height"})
+LAUNCHERS = ("local", "ray")
 EXIT_BAD_CONFIG = 2
 EXIT_STALLED = 3
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for a command ended by Ctrl-C
@@ -69,21 +70,23 @@ class SweepJob:
       task: the task (`tasks.get(name)`), providing `make_simulator`.
       task_config: its frozen config.
       grid: the error grid.
-      store: the store path.
+      store: the store path, or an fsspec URL (kept as given).
       progress: whether to show a progress bar.
       collect_timeout_s: seconds the runner waits for one batch's codes (None: forever).
       randomize: the physics draws (`sim.randomize`).
       draw_configs: the task config of each draw, the nominal one first (one when not randomised).
+      launcher: None to sweep in this process, or the Ray launcher's config (`launcher=ray`).
     """
 
     task: tasks.Task
     task_config: Any
     grid: ErrorGrid
-    store: Path
+    store: Path | str
     progress: bool
     randomize: RandomizeConfig
     draw_configs: list
     collect_timeout_s: float | None = None
+    launcher: Any = None
 
 
 def grid_from_dict(d: Mapping) -> ErrorGrid:
@@ -182,9 +185,9 @@ def sweep_job(d: Mapping, task_name: str) -> SweepJob:
         isinstance(timeout, bool) or not isinstance(timeout, int | float) or not timeout > 0
     ):
         raise ConfigError(f"collect_timeout_s must be a positive number or null, got {timeout!r}")
-    return SweepJob(
-        task, task_config, grid, Path(d["store"]), progress, randomize, configs, timeout
-    )
+    store = str(d["store"]) if "://" in str(d["store"]) else Path(d["store"])
+    launcher = launcher_config(d.get("launcher") or {"name": "local"})
+    return SweepJob(task, task_config, grid, store, progress, randomize, configs, timeout, launcher)
 
 
 def _multirun_job() -> tuple[int, str] | None:
@@ -199,6 +202,29 @@ def _multirun_job() -> tuple[int, str] | None:
     if hydra.mode != RunMode.MULTIRUN:
         return None
     return int(hydra.job.num), " ".join(hydra.overrides.task)
+
+
+def launcher_config(d: Mapping) -> Any:
+    """The `launcher` node: None for `local`, a `RayConfig` for `ray`.
+
+    Raises:
+      ConfigError: on an unknown launcher name or key.
+    """
+    d = dict(d)
+    name = d.pop("name", None)
+    if name not in LAUNCHERS:
+        raise ConfigError(f"launcher.name must be one of {LAUNCHERS}, got {name!r}")
+    if name == "local":
+        if d:
+            raise ConfigError(f"launcher=local takes no keys, got {sorted(d)}")
+        return None
+    from taskpose_mjx.config import from_dict
+    from taskpose_mjx.sim.launchers.ray import RayConfig  # Ray itself is imported when it runs
+
+    try:
+        return from_dict(RayConfig, d, "launcher")
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
 
 
 def _fail(prog: str, e: Exception) -> None:
@@ -272,11 +298,16 @@ def _sweep_app(cfg: Any) -> None:
 
     try:
         job = sweep_job(*_resolved(cfg))
-        # Refuse a store that cannot be resumed before a simulator is built or compiled.
-        config = outcome_config(job.grid, job.task.resolve_config(job.task_config), job.randomize)
-        resuming = check_resumable(job.store, config)
+        if job.launcher is None:
+            # Refuse a store that cannot be resumed before a simulator is built or compiled.
+            task_config = job.task.resolve_config(job.task_config)
+            resuming = check_resumable(
+                job.store, outcome_config(job.grid, task_config, job.randomize)
+            )
     except Exception as e:  # noqa: BLE001 - any config failure becomes the one-line message
         _fail("taskpose-sweep", e)
+    if job.launcher is not None:
+        return _launch_ray(job)
     if resuming and open_acceptance(job.store).complete == 1.0:
         print(f"{job.store}: complete, nothing to simulate ({job.grid.size} cells)")
         return
@@ -343,6 +374,36 @@ def _exit_now(simulators: list, status: int) -> None:
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(status)
+
+
+def _launch_ray(job: SweepJob) -> None:
+    # The run-time choices are resolved on a worker (not here), and so is the store's hash
+    # checked: the machine that launches need not be like the ones that simulate.
+    from taskpose_mjx.core.acceptance_map import AcceptanceMapError
+    from taskpose_mjx.sim.launchers import ray as ray_launcher
+
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        _fail(
+            "taskpose-sweep", ConfigError('launcher=ray needs Ray: pip install "taskpose_mjx[ray]"')
+        )
+    try:
+        summary = ray_launcher.run(
+            job.store,
+            job.grid,
+            job.task,
+            job.draw_configs,
+            randomize=job.randomize,
+            launcher=job.launcher,
+            progress=job.progress,
+        )
+    except AcceptanceMapError as e:
+        _fail("taskpose-sweep", e)
+    except ray_launcher.LauncherError as e:
+        print(f"taskpose-sweep: {e}", file=sys.stderr)
+        sys.exit(1)
+    print(f"{job.store}: {summary.line()}")
 
 
 def render_job(d: Mapping, task_name: str) -> tuple[tasks.Task, Any, np.ndarray]:
@@ -554,7 +615,7 @@ def score_main(argv: list[str] | None = None) -> None:
         prog="taskpose-score",
         description="Print P(success) of a pose distribution against an acceptance map.",
     )
-    parser.add_argument("store", type=Path, help="acceptance map (Zarr store directory)")
+    parser.add_argument("store", help="acceptance map (Zarr store directory or fsspec URL)")
     parser.add_argument(
         "dist",
         type=Path,

@@ -4,7 +4,8 @@ Every task's simulator is one of two kinds, both following the `Simulator` proto
 runner, the experiments and the benchmarks talk to:
 
 - `VmapSimulator`: `jax.jit(jax.vmap(cell))` of a pure, unbatched `cell(model, error) -> code`
-  over fixed batches on JAX's default device (the MJX grasp rollout, the IK task's kinematics).
+  over fixed batches, each batch split over every local JAX device along a 1-D mesh (the MJX
+  grasp rollout, the IK task's kinematics). One device is the same code path with a mesh of one.
 - `PoolSimulator`: a process pool whose workers build their state once (`init(*args)`) and then
   simulate chunks of cells (`run(state, chunk) -> codes`) (the native MuJoCo grasp).
 
@@ -23,7 +24,7 @@ import math
 import multiprocessing
 import os
 import signal
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
@@ -149,8 +150,44 @@ class _Batches:
         pass
 
 
+BATCH_AXIS = "batch"
+PLACEMENTS = ("mesh", "per_device")
+
+
+def local_mesh(devices: Sequence[Any] | None = None) -> Any:
+    """A 1-D `jax.sharding.Mesh` over the batch axis of `devices` (default: every local device).
+
+    `CUDA_VISIBLE_DEVICES` (or XLA's host device count on the CPU) decides which devices a process
+    sees; a mesh of one device is the single-device case, not a separate path.
+    """
+    import jax
+
+    devices = list(jax.local_devices() if devices is None else devices)
+    return jax.sharding.Mesh(np.array(devices), (BATCH_AXIS,))
+
+
+def device_batch(batch_size: int, devices: int) -> int:
+    """The batch rounded up to a whole number of errors per device (padding costs a few cells)."""
+    return math.ceil(int(batch_size) / devices) * devices
+
+
 class VmapSimulator(_Batches):
-    """`jax.jit(jax.vmap(cell, in_axes=(None, 0)))` over fixed batches on the default device.
+    """`jax.jit(jax.vmap(cell, in_axes=(None, 0)))` over fixed batches on every local device.
+
+    Each batch is split along a 1-D device mesh (`local_mesh`): the model is replicated, the
+    errors are sharded, and every device runs the vmapped cell on its slice. `placement` says
+    how the slices reach the devices:
+
+    - `mesh`: one `jax.shard_map` call over the mesh; XLA places the slices and runs the
+      devices together. Inside `shard_map` every device runs its own local program, so a
+      custom call that XLA cannot partition (MuJoCo Warp's kernels) needs no sharding rule.
+    - `per_device`: one jitted call per device, fed round-robin with consecutive slices of
+      the batch, each on its own copy of the model; the fallback for a cell that cannot run
+      inside `shard_map`. JAX compiles it once per device (an executable is bound to its
+      device): four CPU devices took four times the mesh's compile time.
+
+    Both give the same codes as one device: each cell's computation does not depend on its
+    neighbours in the batch.
 
     Args:
         cell: pure and unbatched, `cell(model, error) -> code` with a (6,) float32 error and a
@@ -161,14 +198,22 @@ class VmapSimulator(_Batches):
         steps_per_cell: physics steps (or solver iterations) per cell.
         config: the task config, every choice resolved.
         metadata: JSON-safe store attributes.
-        slice_limit: the most cells one vmapped call may hold (None: no limit). A larger batch
-            runs as equal slices under the limit, one after another inside the same jitted call
-            (`lax.map` of the vmapped cell), padded by repeating its first error and cut back:
-            MJX jax on the CPU passes `lapack_inline_batch(m.nv)` (see `_LAPACK_INLINE_FLOPS`).
+        slice_limit: the most cells one vmapped call may hold on a device (None: no limit). A
+            larger per-device batch runs as equal slices under the limit, one after another
+            inside the same jitted call (`lax.map` of the vmapped cell), padded by repeating its
+            first error and cut back: MJX jax on the CPU passes `lapack_inline_batch(m.nv)` (see
+            `_LAPACK_INLINE_FLOPS`).
+        devices: the devices to split each batch over; by default every local device.
+        placement: `mesh` or `per_device` (above).
 
     Attributes:
-        slices: how many slices a batch runs as (1: one vmapped call).
+        batch_size: `batch_size` rounded up to a multiple of the device count.
+        mesh: the device mesh.
+        slices: how many slices each device's share of a batch runs as (1: one vmapped call).
         slice_size: the cells of each slice.
+
+    Raises:
+        ValueError: on an unknown placement.
     """
 
     def __init__(
@@ -181,20 +226,47 @@ class VmapSimulator(_Batches):
         config: Any,
         metadata: dict,
         slice_limit: int | None = None,
+        devices: Sequence[Any] | None = None,
+        placement: str = "mesh",
     ):
-        super().__init__(batch_size, steps_per_cell, config, metadata)
-        self._model = model
+        import jax  # here, not at the top: pool workers import this module
+        from jax.sharding import NamedSharding, PartitionSpec
+
+        if placement not in PLACEMENTS:
+            raise ValueError(f"placement must be one of {PLACEMENTS}, got {placement!r}")
+        self.mesh = local_mesh(devices)
+        n = self.mesh.size
+        super().__init__(device_batch(batch_size, n), steps_per_cell, config, metadata)
+        self.placement = placement
         self.device = _device_name()
-        self.slices, self.slice_size = slices(self.batch_size, slice_limit)
-        self._cells = _batched(cell, self.slices, self.slice_size, self.batch_size)
+        per_device = self.batch_size // n
+        self.slices, self.slice_size = slices(per_device, slice_limit)
+        local = (cell, self.slices, self.slice_size, per_device)
+        if placement == "mesh":
+            self._sharding = NamedSharding(self.mesh, PartitionSpec(BATCH_AXIS))
+            self._models = [jax.device_put(model, NamedSharding(self.mesh, PartitionSpec()))]
+            self._cells = _sharded(*local, self.mesh)
+        else:
+            self._models = [jax.device_put(model, d) for d in self.mesh.devices.flat]
+            self._cells = _batched(*local)
 
     def dispatch(self, errors: np.ndarray) -> Thunk:
-        """Starts (batch_size, 6) errors on the device; the thunk blocks and gives uint8 codes."""
-        import jax.numpy as jp
+        """Starts (batch_size, 6) errors on the devices; the thunk blocks and gives uint8 codes."""
+        import jax
 
-        errors = check_batch(errors, self.batch_size)
-        codes = self._cells(self._model, jp.asarray(errors, jp.float32))
-        return lambda: np.asarray(codes, np.uint8)
+        errors = np.asarray(check_batch(errors, self.batch_size), np.float32)
+        if self.placement == "mesh":
+            codes = [self._cells(self._models[0], jax.device_put(errors, self._sharding))]
+        else:
+            # Every device's call is started before any result is awaited.
+            parts = np.split(errors, len(self._models))
+            codes = [
+                self._cells(m, jax.device_put(part, m_device))
+                for m, part, m_device in zip(
+                    self._models, parts, self.mesh.devices.flat, strict=True
+                )
+            ]
+        return lambda: np.concatenate([np.asarray(c, np.uint8) for c in codes])
 
 
 def _device_name() -> str:
@@ -210,18 +282,16 @@ def _device_name() -> str:
     return device.device_kind
 
 
-@functools.cache
-def _batched(
+def _local(
     cell: Callable[[Any, Any], Any], count: int, size: int, batch_size: int
 ) -> Callable[[Any, Any], Any]:
-    # One jitted function per cell function and slicing: simulators of the same task (other
-    # objects, other draws) reuse its compilations wherever their models' static fields agree.
+    """The vmapped cell over `batch_size` errors, run as `count` slices of `size` (not jitted)."""
     import jax  # here, not at the top: pool workers import this module
     import jax.numpy as jp
 
     cells = jax.vmap(cell, in_axes=(None, 0))
     if count == 1:
-        return jax.jit(cells)
+        return cells
 
     def sliced(model: Any, errors: jax.Array) -> jax.Array:
         extra = count * size - batch_size  # fewer than `count`: repeats of the first error
@@ -229,7 +299,38 @@ def _batched(
         codes = jax.lax.map(lambda e: cells(model, e), errors.reshape(count, size, -1))
         return codes.reshape(-1)[:batch_size]
 
-    return jax.jit(sliced)
+    return sliced
+
+
+@functools.cache
+def _batched(
+    cell: Callable[[Any, Any], Any], count: int, size: int, batch_size: int
+) -> Callable[[Any, Any], Any]:
+    # One jitted function per cell function and slicing: simulators of the same task (other
+    # objects, other draws) reuse its compilations wherever their models' static fields agree.
+    import jax
+
+    return jax.jit(_local(cell, count, size, batch_size))
+
+
+@functools.cache
+def _sharded(
+    cell: Callable[[Any, Any], Any], count: int, size: int, batch_size: int, mesh: Any
+) -> Callable[[Any, Any], Any]:
+    # The (sliced) vmapped cell on each device's share of the batch; the model replicated. The
+    # varying-axis check is off: MuJoCo Warp's FFI calls return values without varying-axis types,
+    # which the check refuses inside the rollout's scan (google-deepmind/mujoco#3426), and the
+    # cell never mixes cells of the batch, so there is nothing for it to find.
+    import jax
+    from jax.sharding import PartitionSpec
+
+    local = _local(cell, count, size, batch_size)
+    spec = PartitionSpec(BATCH_AXIS)
+    return jax.jit(
+        jax.shard_map(
+            local, mesh=mesh, in_specs=(PartitionSpec(), spec), out_specs=spec, check_vma=False
+        )
+    )
 
 
 _WORKER_STATE: Any = None  # what `init` built in this pool process

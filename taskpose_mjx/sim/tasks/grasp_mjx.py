@@ -178,7 +178,7 @@ def _cell(model: tuple[mjx.Model, RolloutParams], error: jax.Array) -> jax.Array
 
 
 def make_simulator(cfg: GraspConfig, obj: objects.ObjectModel) -> boundary.VmapSimulator:
-    """`jax.jit(jax.vmap(rollout))` over batches of `cfg.sim.batch_size` on the default device.
+    """`jax.jit(jax.vmap(rollout))` over batches of `cfg.sim.batch_size`, split over the local devices.
 
     Args:
         cfg: the grasp config, `sim.backend` mjx and `sim.impl` resolved (`grasp.resolve_config`);
@@ -187,12 +187,16 @@ def make_simulator(cfg: GraspConfig, obj: objects.ObjectModel) -> boundary.VmapS
     """
     m = build_model(obj, cfg.gripper, cfg.sim)
     impl = cfg.sim.impl
+    devices = len(jax.local_devices())
     if not cfg.sim.batch_size:
-        batch_size = backends.mjx_batch_size(impl, cfg.sim.njmax)
+        # The automatic size is per device (from its free memory); the batch spans them all.
+        batch_size = backends.mjx_batch_size(impl, cfg.sim.njmax) * devices
         cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, batch_size=batch_size))
-    params = grasp.rollout_params(cfg, m, obj.T_og, impl, cfg.sim.batch_size)
+    # Each device simulates its share of the batch: warp allocates contacts for that many worlds.
+    per_device = boundary.device_batch(cfg.sim.batch_size, devices) // devices
+    params = grasp.rollout_params(cfg, m, obj.T_og, impl, per_device)
     # On the CPU a batch larger than jaxlib's inline LAPACK limit deadlocks (see
-    # boundary._LAPACK_INLINE_FLOPS; 219 cells for the grasp scenes' nv = 14): it runs as equal
+    # boundary._LAPACK_INLINE_FLOPS; 219 cells for nv = 14): each device's share runs as equal
     # slices under the limit inside the same jitted call. Measured on two shared cores, it costs
     # nothing: 50.3 ms of CPU per cell as 2 x 128, 50.5 ms in one vmap of 218.
     cpu = impl == "jax" and jax.default_backend() == "cpu"
