@@ -11,6 +11,7 @@ import jax.numpy as jp
 import numpy as np
 from jax.typing import ArrayLike
 
+from taskpose_mjx.core import multiscale
 from taskpose_mjx.core.error_space import sample_cells
 from taskpose_mjx.core.grid import ErrorGrid
 
@@ -31,8 +32,10 @@ def success_probability(
     Called with concrete arrays it validates its inputs first; under a trace only shapes are checked.
 
     Args:
-      acceptance: array of `grid.shape`, bool or float in [0, 1]: `1_acc(ε_n)` (or a success rate).
-      grid: the error grid the acceptance map was simulated on.
+      acceptance: array of `grid.shape`, bool or float in [0, 1]: `1_acc(ε_n)` (or a success rate);
+        or a `multiscale.MultiscaleAcceptance` on `grid` (a refined map), where each sample takes
+        the finest level that covers it.
+      grid: the error grid the acceptance map was simulated on (a multiscale map's level 0).
       estimate: (4, 4) pose estimate `X̂` (camera -> object).
       samples: (N, 4, 4) samples of the pose distribution, possible true poses.
       weights: (N,) non-negative weights with a positive sum, normalised here; uniform when None.
@@ -48,6 +51,10 @@ def success_probability(
     """
     if not isinstance(grid, ErrorGrid):
         raise ValueError(f"grid must be an ErrorGrid, got {type(grid).__name__}")
+    if isinstance(acceptance, multiscale.MultiscaleAcceptance):
+        return multiscale.success_probability_multiscale(
+            acceptance, grid, estimate, samples, weights, p_thres
+        )
     _check_shapes(acceptance, grid, estimate, samples, weights)
     args = (acceptance, estimate, samples, weights, p_thres)
     if not any(isinstance(a, jax.core.Tracer) for a in args):
@@ -85,6 +92,11 @@ def _check_shapes(acceptance, grid, estimate, samples, weights) -> None:
         raise ValueError(
             f"acceptance has shape {jp.shape(acceptance)}, but grid.shape is {grid.shape}"
         )
+    check_pose_shapes(estimate, samples, weights)
+
+
+def check_pose_shapes(estimate, samples, weights) -> None:
+    """Raises ValueError unless estimate is (4, 4), samples (N, 4, 4) and weights (N,) or None."""
     if jp.shape(estimate) != (4, 4):
         raise ValueError(f"estimate must have shape (4, 4), got {jp.shape(estimate)}")
     s = jp.shape(samples)

@@ -1,0 +1,383 @@
+"""The multiscale acceptance map: a coarse grid whose uncertain cells are subdivided, level by level.
+
+Level 0 is an ordinary error grid (`ErrorGrid`). A level-`l` cell that the refinement found
+uncertain is replaced at level `l + 1` by a *block*: its `f` children along every axis that is
+subdivided at that level (`f` the refinement factor). Children tile their parent exactly: a parent
+of centre `c` and step `δ` on an axis has the children of step `δ / f` and centres
+`c + (j - (f - 1) / 2) δ / f`, `j = 0 .. f - 1`, so they cover the parent's extent
+`[c - δ / 2, c + δ / 2]` and nothing else. With an odd `f` the middle child's centre is the parent's.
+Level `l` therefore lives on a regular lattice (`Lattice`) of step `δ0 / f^m` (`m` the times the
+axis has been subdivided): its centres are `start - δ0 / 2 + (k + 1/2) δ0 / f^m`, its cell `k` is
+the child `k mod f^m` of level-0 cell `k // f^m`, and the nearest cell is still per-axis rounding.
+
+- Single-value axes (a limit of 0) are never subdivided: the grid says nothing about other values.
+- Periodic axes (rx, rz with a limit of π) subdivide like the others and keep wrapping: the `K f^m`
+  children of the `K` cells tile the circle, child 0 of cell 0 straddling nothing but its parent.
+- ry: children of the ±π/2 edge cells whose centre lies beyond π/2 are reachable by no error
+  (extrinsic 'xyz' angles keep `|ry| <= π/2`); they are never simulated and take their parent's
+  code.
+- An axis stops being subdivided once its step is at most its target step.
+
+A sample takes the finest level that covers it: its level-0 cell, then, while that cell has a block
+at the next level, the child nearest to it (per-axis rounding inside the parent), and so on.
+
+Storage (`open_multiscale`): the level-0 map is the store's root, an ordinary acceptance map
+(`acceptance_map.py`), so every reader of a map reads a refined one at level 0. The group `refine`
+holds the refinement's attributes and one group per level, `refine/level_<l>`, with
+`parent` (int64, one per block: the parent's cell key at level `l - 1`), `outcome` (uint8, blocks x
+block shape), optional `success_rate` (float16, same shape) and `done` (one flag per chunk of
+blocks). A cell key is the level-0 flat index at level 0 and `block * block_size + offset in the
+block` (C order over the block shape) at deeper levels, so that level `l`'s cells are the rows of
+its arrays.
+"""
+
+import dataclasses
+import functools
+import math
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jp
+import numpy as np
+from jax.typing import ArrayLike
+
+from taskpose_mjx.core import se3
+from taskpose_mjx.core.grid import AXIS_NAMES, PERIODIC_TOLERANCE, RY_LIMIT, ErrorGrid
+
+_RY = AXIS_NAMES.index("ry")
+
+
+@dataclasses.dataclass(frozen=True)
+class Lattice:
+    """A regular lattice of cell centres, one axis at a time (hashable: a static jit argument).
+
+    Attributes:
+      starts: the first centre of each axis.
+      steps: the step of each axis.
+      shape: the number of cells along each axis.
+      periodic: whether each axis wraps around (its cells then tile `2π`).
+    """
+
+    starts: tuple[float, ...]
+    steps: tuple[float, ...]
+    shape: tuple[int, ...]
+    periodic: tuple[bool, ...]
+
+    @classmethod
+    def of_grid(cls, grid: ErrorGrid) -> "Lattice":
+        """The lattice of an error grid's cells."""
+        return cls(tuple(grid.starts), tuple(grid.steps), tuple(grid.shape), tuple(grid.periodic))
+
+    @property
+    def size(self) -> int:
+        """Number of cells."""
+        return math.prod(self.shape)
+
+    def subdivided(self, factors: Sequence[int]) -> "Lattice":
+        """The lattice of the children when each axis is split into `factors[a]` children."""
+        starts, steps, shape = [], [], []
+        for v0, d, k, f in zip(self.starts, self.steps, self.shape, factors, strict=True):
+            child = d / f
+            starts.append(v0 - d / 2 + child / 2)
+            steps.append(child)
+            shape.append(k * f)
+        return Lattice(tuple(starts), tuple(steps), tuple(shape), self.periodic)
+
+    def centres(self, index: np.ndarray) -> np.ndarray:
+        """Centres (..., 6) of cells given by per-axis integer indices (..., 6)."""
+        index = np.asarray(index)
+        return np.asarray(self.starts) + index * np.asarray(self.steps)
+
+    def to_attrs(self) -> dict:
+        """JSON-safe description."""
+        return {
+            "starts": list(self.starts),
+            "steps": list(self.steps),
+            "shape": list(self.shape),
+            "periodic": list(self.periodic),
+        }
+
+
+@dataclasses.dataclass(frozen=True)
+class RefineSpec:
+    """How a grid is refined: what fixes the lattices of the levels (and their block shapes).
+
+    Attributes:
+      levels: the number of refined levels above level 0.
+      factor: children per subdivided axis and level (2 halves the step; an odd factor keeps the
+        parent's centre as the middle child's).
+      t_target: translation step (m) at or below which an axis is no longer subdivided; 0 leaves
+        only `levels` to decide.
+      r_target: the same for rotations (rad).
+    """
+
+    levels: int = 2
+    factor: int = 2
+    t_target: float = 0.0
+    r_target: float = 0.0
+
+    def __post_init__(self):
+        if not (isinstance(self.levels, int) and self.levels >= 0):
+            raise ValueError(f"refine.levels must be a non-negative integer, got {self.levels!r}")
+        if not (isinstance(self.factor, int) and self.factor >= 2):
+            raise ValueError(f"refine.factor must be an integer >= 2, got {self.factor!r}")
+        for name in ("t_target", "r_target"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"refine.{name} must be a non-negative number, got {value!r}")
+            object.__setattr__(self, name, float(value))
+
+
+def level_factors(grid: ErrorGrid, spec: RefineSpec) -> list[tuple[int, ...]]:
+    """Per level `1 .. L`, the children per axis (1 where an axis is not subdivided).
+
+    Levels past the point where no axis subdivides any more are dropped, so the list may be
+    shorter than `spec.levels`.
+    """
+    targets = (spec.t_target,) * 3 + (spec.r_target,) * 3
+    steps = list(grid.steps)
+    out = []
+    for _ in range(spec.levels):
+        factors = tuple(
+            spec.factor if k > 1 and step > target * (1 + 1e-9) else 1
+            for k, step, target in zip(grid.shape, steps, targets, strict=True)
+        )
+        if factors == (1,) * 6:
+            break
+        steps = [s / f for s, f in zip(steps, factors, strict=True)]
+        out.append(factors)
+    return out
+
+
+def level_lattices(grid: ErrorGrid, spec: RefineSpec) -> list[Lattice]:
+    """The lattice of every level, level 0 (the grid's) first."""
+    out = [Lattice.of_grid(grid)]
+    for factors in level_factors(grid, spec):
+        out.append(out[-1].subdivided(factors))
+    return out
+
+
+def unreachable(lattice: Lattice, index: np.ndarray) -> np.ndarray:
+    """Bool (...,): cells of per-axis indices (..., 6) whose ry centre lies beyond ±π/2."""
+    ry = lattice.centres(index)[..., _RY]
+    return np.abs(ry) > RY_LIMIT + PERIODIC_TOLERANCE
+
+
+def finest_index(lattice: Lattice, errors, xp=jp):
+    """Per-axis indices (..., 6) on `lattice` of error 6-vectors, and whether each lies inside.
+
+    Per-axis rounding, wrapping on periodic axes; `inside` is False where a non-periodic index
+    falls outside `[0, K)` (the indices are then clipped into range). `xp` is `jax.numpy` (traced)
+    or `numpy`.
+    """
+    ks, inside = [], xp.ones(errors.shape[:-1], bool)
+    for a in range(6):
+        x = (errors[..., a] - lattice.starts[a]) / lattice.steps[a]
+        k_max = lattice.shape[a]
+        if lattice.periodic[a]:
+            k = xp.mod(xp.round(x).astype(xp.int32), k_max)
+        else:
+            k = xp.round(xp.clip(x, -1.0, k_max)).astype(xp.int32)
+            inside = inside & (k >= 0) & (k < k_max)
+            k = xp.clip(k, 0, k_max - 1)
+        ks.append(k)
+    return xp.stack(ks, axis=-1), inside
+
+
+def _ravel(index, shape, xp):
+    flat = xp.zeros(index.shape[:-1], xp.int32)
+    for a, k in enumerate(shape):
+        flat = flat * k + index[..., a]
+    return flat
+
+
+def descend(
+    level0_shape: tuple[int, ...],
+    factors: Sequence[tuple[int, ...]],
+    child_block: Sequence,
+    index,
+    depth: int,
+    xp=jp,
+):
+    """The finest stored level covering cells of per-axis indices `index` at level `depth`.
+
+    Args:
+      level0_shape: the level-0 grid's shape.
+      factors: children per axis of each level `1 .. L`.
+      child_block: per level `1 .. L`, an int array over level `l - 1`'s cell keys: the block of
+        level `l` that refines the cell, or -1.
+      index: (..., 6) per-axis indices on level `depth`'s lattice.
+      depth: the level of `index`.
+      xp: `jax.numpy` or `numpy`.
+
+    Returns:
+      `(level, key)`: int arrays (...,), the finest level found (at most `depth`) and the cell key
+      there.
+    """
+    scale = [math.prod(f[a] for f in factors[:depth]) for a in range(6)]
+    k = [index[..., a] // scale[a] for a in range(6)]
+    key = _ravel(xp.stack(k, axis=-1), level0_shape, xp)
+    level = xp.zeros(key.shape, xp.int32)
+    found = xp.ones(key.shape, bool)
+    for m in range(1, depth + 1):
+        f = factors[m - 1]
+        scale = [s // fa for s, fa in zip(scale, f, strict=True)]
+        finer = [index[..., a] // scale[a] for a in range(6)]
+        local = xp.stack([finer[a] - k[a] * f[a] for a in range(6)], axis=-1)
+        table = child_block[m - 1]
+        block = table[xp.where(found, key, 0)] if table.shape[0] else xp.full(key.shape, -1)
+        found = found & (block >= 0)
+        child = block * math.prod(f) + _ravel(local, f, xp)
+        key = xp.where(found, child, key)
+        level = xp.where(found, m, level)
+        k = finer
+    return level, key
+
+
+@jax.tree_util.register_pytree_node_class
+@dataclasses.dataclass(frozen=True)
+class MultiscaleAcceptance:
+    """A multiscale acceptance map on the device: what the scorers take in place of a dense array.
+
+    Attributes:
+      grid: the level-0 error grid (static).
+      factors: children per axis of each level `1 .. L` (static).
+      level0: the level-0 acceptance, an array of `grid.shape` (bool or float in [0, 1]).
+      child_block: per level `1 .. L`, int32 over level `l - 1`'s cell keys: the refining block or
+        -1.
+      values: per level `1 .. L`, the acceptance of level `l`'s cells by key (blocks x block size).
+    """
+
+    grid: ErrorGrid
+    factors: tuple[tuple[int, ...], ...]
+    level0: jax.Array
+    child_block: tuple[jax.Array, ...]
+    values: tuple[jax.Array, ...]
+
+    def tree_flatten(self):
+        return (self.level0, self.child_block, self.values), (self.grid, self.factors)
+
+    @classmethod
+    def tree_unflatten(cls, aux, children):
+        return cls(aux[0], aux[1], *children)
+
+    @functools.cached_property
+    def lattices(self) -> tuple[Lattice, ...]:
+        """The lattice of each level, level 0 first."""
+        out = [Lattice.of_grid(self.grid)]
+        for f in self.factors:
+            out.append(out[-1].subdivided(f))
+        return tuple(out)
+
+    @property
+    def depth(self) -> int:
+        """The number of refined levels."""
+        return len(self.factors)
+
+    def lookup(self, errors, xp=jp):
+        """Acceptance (...,), leaf id (...,) and inside mask (...,) of error 6-vectors (..., 6).
+
+        The leaf id numbers the cells of all levels (level 0 first, then each level's keys), so
+        that a histogram over leaves is the estimated error space of the multiscale map.
+        """
+        index, inside = finest_index(self.lattices[-1], errors, xp)
+        level, key = descend(self.grid.shape, self.factors, self.child_block, index, self.depth, xp)
+        dtype = xp.result_type(float, *[v.dtype for v in (self.level0, *self.values)])
+        value = self.level0.reshape(-1).astype(dtype)[xp.where(level == 0, key, 0)]
+        leaf, offset = key, self.grid.size
+        for m, values in enumerate(self.values, start=1):
+            if values.shape[0]:
+                here = level == m
+                value = xp.where(here, values.astype(dtype)[xp.where(here, key, 0)], value)
+                leaf = xp.where(here, key + offset, leaf)
+            offset += values.shape[0]
+        return value, leaf, inside
+
+    @property
+    def leaves(self) -> int:
+        """Cells of all levels together (the range of leaf ids)."""
+        return self.grid.size + sum(int(v.shape[0]) for v in self.values)
+
+
+def success_probability_multiscale(
+    acceptance: MultiscaleAcceptance,
+    grid: ErrorGrid,
+    estimate: ArrayLike,
+    samples: ArrayLike,
+    weights: ArrayLike | None = None,
+    p_thres: float | ArrayLike = 0.0,
+) -> jax.Array:
+    """`success_probability` against a multiscale map: each sample takes its finest cell.
+
+    `success_probability` calls this when its `acceptance` is a `MultiscaleAcceptance`; the
+    arguments, validation and result are the same. With `p_thres`, the estimated error space is
+    the histogram over the cells the samples take (the leaves), and leaves at or below `p_thres`
+    are dropped.
+
+    Raises:
+      ValueError: as `success_probability`, and when `grid` is not the map's level-0 grid.
+    """
+    from taskpose_mjx.core import success_probability as dense
+
+    check_multiscale(acceptance, grid)
+    dense.check_pose_shapes(estimate, samples, weights)
+    args = (estimate, samples, weights, p_thres)
+    if not any(isinstance(a, jax.core.Tracer) for a in args):
+        for values in (acceptance.level0, *acceptance.values):
+            if np.size(values):
+                dense.check_acceptance(values)
+        dense.check_poses("estimate", np.asarray(estimate)[None])
+        dense.check_poses("samples", np.asarray(samples))
+        if weights is not None:
+            dense.check_weights("weights", np.asarray(weights))
+        dense.check_p_thres(p_thres)
+    cut = isinstance(p_thres, jax.core.Tracer) or float(np.asarray(p_thres)) > 0.0
+    return _kernel(acceptance, estimate, samples, weights, p_thres, cut)
+
+
+def check_multiscale(acceptance: MultiscaleAcceptance, grid: ErrorGrid) -> None:
+    """Raises ValueError unless the map's level 0 is `grid` and its arrays fit its levels."""
+    if acceptance.grid != grid:
+        raise ValueError(
+            f"acceptance is a multiscale map on the grid {acceptance.grid.to_attrs()}, not on "
+            f"grid {grid.to_attrs()}"
+        )
+    if jp.shape(acceptance.level0) != grid.shape:
+        raise ValueError(
+            f"acceptance's level 0 has shape {jp.shape(acceptance.level0)}, but grid.shape is "
+            f"{grid.shape}"
+        )
+    cells = grid.size
+    for m, (table, values, f) in enumerate(
+        zip(acceptance.child_block, acceptance.values, acceptance.factors, strict=True), start=1
+    ):
+        if jp.shape(table) != (cells,) or jp.shape(values)[0] % math.prod(f):
+            raise ValueError(
+                f"acceptance's level {m} does not fit: {jp.shape(table)} blocks over {cells} cells "
+                f"and {jp.shape(values)} values for blocks of {math.prod(f)}"
+            )
+        cells = jp.shape(values)[0]
+
+
+@functools.partial(jax.jit, static_argnames=("cut",))
+def _kernel(acceptance, estimate, samples, weights, p_thres, cut):
+    errors = se3.relative_error(estimate, samples)
+    value, leaf, inside = acceptance.lookup(errors)
+    return _weighted_sum(acceptance, value, leaf, inside, weights, p_thres, cut, samples)
+
+
+def _weighted_sum(acceptance, value, leaf, inside, weights, p_thres, cut, like):
+    dtype = jp.promote_types(jp.result_type(like, *([] if weights is None else [weights])), float)
+    w = jp.ones((), dtype) if weights is None else jp.asarray(weights, dtype)
+    total = leaf.shape[0] if weights is None else jp.sum(w)
+    value = value.astype(dtype)
+    if not cut:
+        return jp.sum(jp.where(inside, w * value, 0.0)) / total
+    n = acceptance.leaves
+    cell = jp.where(inside, leaf, n)  # outside the grid: out of range, dropped by the scatter
+    w = jp.broadcast_to(w, leaf.shape)
+    p = jax.ops.segment_sum(w, cell, num_segments=n) / total
+    table = jp.concatenate(
+        [v.reshape(-1).astype(dtype) for v in (acceptance.level0, *acceptance.values)]
+    )
+    return jp.sum(jp.where(p > p_thres, p * table, 0.0))
