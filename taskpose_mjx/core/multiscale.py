@@ -35,6 +35,7 @@ import dataclasses
 import functools
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import jax
 import jax.numpy as jp
@@ -381,3 +382,205 @@ def _weighted_sum(acceptance, value, leaf, inside, weights, p_thres, cut, like):
         [v.reshape(-1).astype(dtype) for v in (acceptance.level0, *acceptance.values)]
     )
     return jp.sum(jp.where(p > p_thres, p * table, 0.0))
+
+
+REFINE_GROUP = "refine"
+
+
+def level_name(level: int) -> str:
+    """The name of a refined level's group inside `refine/`."""
+    return f"level_{level}"
+
+
+@dataclasses.dataclass
+class MultiscaleMap:
+    """An opened multiscale store: the level-0 acceptance map and its refined levels.
+
+    Attributes:
+      root: the level-0 map (the store's root, an ordinary acceptance map).
+      attrs: the `refine` group's attributes (settings, factors, lattices, hashes, summary).
+      factors: children per axis of each stored level `1 .. depth`.
+    """
+
+    root: Any
+    attrs: dict
+    factors: tuple[tuple[int, ...], ...]
+    _cache: dict = dataclasses.field(default_factory=dict, repr=False)
+
+    @property
+    def grid(self) -> ErrorGrid:
+        """The level-0 grid."""
+        return self.root.grid
+
+    @property
+    def path(self):
+        """The store directory."""
+        return self.root.path
+
+    @property
+    def depth(self) -> int:
+        """Refined levels stored (their blocks chosen; their cells possibly not all simulated)."""
+        return len(self.factors)
+
+    @functools.cached_property
+    def lattices(self) -> tuple[Lattice, ...]:
+        """The lattice of each stored level, level 0 first."""
+        out = [Lattice.of_grid(self.grid)]
+        for f in self.factors:
+            out.append(out[-1].subdivided(f))
+        return tuple(out)
+
+    def level_group(self, level: int) -> Any:
+        """The Zarr group of a refined level (1 .. depth)."""
+        return self.root.group[f"{REFINE_GROUP}/{level_name(level)}"]
+
+    def blocks(self, level: int) -> int:
+        """Blocks stored at a refined level."""
+        return int(self.level_group(level)["parent"].shape[0])
+
+    def parents(self, level: int) -> np.ndarray:
+        """Cell keys at `level - 1` of the blocks of `level`."""
+        return self.level_group(level)["parent"][...]
+
+    def codes(self, level: int) -> np.ndarray:
+        """Outcome codes (cells,) of a level's cells by key (0 where not computed)."""
+        if ("codes", level) not in self._cache:
+            if level == 0:
+                codes = self.root.outcome[...].reshape(-1)
+            else:
+                codes = self.level_group(level)["outcome"][...].reshape(-1)
+            self._cache["codes", level] = codes
+        return self._cache["codes", level]
+
+    def rates(self, level: int) -> np.ndarray | None:
+        """Success rates (cells,) of a level's cells by key; None without several draws."""
+        group = self.root.group if level == 0 else self.level_group(level)
+        if "success_rate" not in group:
+            return None
+        return group["success_rate"][...].reshape(-1).astype(np.float64)
+
+    def done_cells(self, level: int) -> np.ndarray:
+        """Bool (cells,): the cells of a level whose chunk is flagged done."""
+        if level == 0:
+            done = np.zeros(self.grid.shape, bool)
+            for chunk in zip(*np.nonzero(self.root.done_chunks()), strict=True):
+                done[self.root.chunk_slices(chunk)] = True
+            return done.reshape(-1)
+        group = self.level_group(level)
+        size = math.prod(self.factors[level - 1])
+        per_chunk = group["outcome"].chunks[0]
+        flags = group["done"][...].astype(bool)[: group.attrs["chunks"]]
+        return np.repeat(flags, per_chunk * size)[: self.blocks(level) * size]
+
+    def child_tables(self, complete_only: bool = False) -> list[np.ndarray]:
+        """Per level `1 .. depth`, int32 over level `l - 1`'s keys: the refining block or -1.
+
+        Args:
+          complete_only: leave out blocks not wholly simulated (a run stopped mid-level), so
+            that their samples take the parent level.
+        """
+        key = ("tables", complete_only)
+        if key not in self._cache:
+            tables, cells = [], self.grid.size
+            for level in range(1, self.depth + 1):
+                table = np.full(cells, -1, np.int32)
+                blocks = np.arange(self.blocks(level), dtype=np.int32)
+                parents = self.parents(level)
+                if complete_only:
+                    size = math.prod(self.factors[level - 1])
+                    whole = self.done_cells(level).reshape(-1, size).all(axis=1)
+                    blocks, parents = blocks[whole], parents[whole]
+                table[parents] = blocks
+                tables.append(table)
+                cells = self.blocks(level) * math.prod(self.factors[level - 1])
+            self._cache[key] = tables
+        return self._cache[key]
+
+    def cell_index(self, level: int) -> np.ndarray:
+        """Per-axis indices (cells, 6) on the level's lattice of the level's cells by key."""
+        if ("index", level) not in self._cache:
+            if level == 0:
+                index = np.stack(np.unravel_index(np.arange(self.grid.size), self.grid.shape), -1)
+            else:
+                f = self.factors[level - 1]
+                local = np.stack(np.unravel_index(np.arange(math.prod(f)), f), -1)
+                parent = self.cell_index(level - 1)[self.parents(level)]
+                index = (parent[:, None, :] * np.asarray(f) + local[None]).reshape(-1, 6)
+            self._cache["index", level] = index.astype(np.int64)
+        return self._cache["index", level]
+
+    def code_at(self, level: np.ndarray, key: np.ndarray) -> np.ndarray:
+        """Codes of cells given by (level, key) pairs (as `descend` returns them)."""
+        out = np.zeros(np.shape(key), np.uint8)
+        for m in range(self.depth + 1):
+            here = level == m
+            if here.any():
+                out[here] = self.codes(m)[key[here]]
+        return out
+
+    @property
+    def complete(self) -> float:
+        """Fraction of the stored cells of all levels that are computed."""
+        done = sum(int(self.done_cells(m).sum()) for m in range(self.depth + 1))
+        total = sum(len(self.codes(m)) for m in range(self.depth + 1))
+        return done / total
+
+    def acceptance(self, count_unstable: bool = True, soft: bool = False) -> MultiscaleAcceptance:
+        """The map on the device, for `success_probability` (and the factored scorer).
+
+        Args:
+          count_unstable: whether an unstable success (code 3) counts as accepted.
+          soft: use each cell's success rate (sub-cell or physics draws) as a graded acceptance,
+            the expected success; refused when the store has no rates.
+
+        Returns:
+          The multiscale acceptance; blocks not wholly computed are left out (their samples take
+          the parent level), and cells not computed are not accepted.
+
+        Raises:
+          ValueError: when `soft` is asked of a store without success rates.
+        """
+        values = []
+        for level in range(self.depth + 1):
+            if soft:
+                rates = self.rates(level)
+                if rates is None:
+                    raise ValueError(f"{self.path} has no success_rate at level {level}")
+                values.append(rates.astype(np.float32))
+            else:
+                codes = self.codes(level)
+                accepted = codes == 2
+                if count_unstable:
+                    accepted |= codes == 3
+                values.append(accepted)
+        level0 = jp.asarray(values[0].reshape(self.grid.shape))
+        tables = tuple(jp.asarray(t) for t in self.child_tables(complete_only=True))
+        return MultiscaleAcceptance(
+            self.grid, self.factors, level0, tables, tuple(jp.asarray(v) for v in values[1:])
+        )
+
+
+def open_multiscale(path) -> MultiscaleMap:
+    """Opens a multiscale store for reading (a store without refinement has depth 0).
+
+    Args:
+      path: the store directory.
+
+    Returns:
+      The map.
+
+    Raises:
+      acceptance_map.AcceptanceMapError: when the path does not hold an acceptance map.
+    """
+    from taskpose_mjx.core import acceptance_map
+
+    root = acceptance_map.open_acceptance(path)
+    if REFINE_GROUP not in root.group:
+        return MultiscaleMap(root, {}, ())
+    group = root.group[REFINE_GROUP]
+    attrs = dict(group.attrs)
+    factors = [tuple(f) for f in attrs.get("factors", [])]
+    depth = 0
+    while depth < len(factors) and level_name(depth + 1) in group:
+        depth += 1
+    return MultiscaleMap(root, attrs, tuple(factors[:depth]))

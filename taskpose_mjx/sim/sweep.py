@@ -7,6 +7,9 @@ completed; a chunk is written, then flagged done, as soon as its last cell is kn
 flagged chunks. The simulator's `dispatch` is the batch boundary (`boundary.py`): where
 `jit(vmap(rollout))` (MJX) or the process pool (native) runs.
 
+Sub-cell outcomes: given `cell_draws`, each cell is simulated at K errors drawn inside it
+(`refine.SubcellDraws`), composing with the physics draws below.
+
 Robustness mode: given K simulators (the nominal physics and K - 1 seeded draws of friction, mass and
 finger force, `physics_draws`), every batch goes to all K; the map's `outcome` gets the majority code
 and `success_rate` the fraction of draws that succeeded.
@@ -18,7 +21,7 @@ import math
 import os
 import time
 from collections.abc import Iterator, Mapping, Sequence
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from tqdm import tqdm
@@ -27,6 +30,24 @@ from taskpose_mjx.core import acceptance_map
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.outcomes import SUCCEEDED, Outcome
 from taskpose_mjx.sim.boundary import Simulator, pad
+
+class CellDraws(Protocol):
+    """Errors inside each cell (sub-cell outcomes), simulated in place of the cell's centre.
+
+    Attributes:
+      n: errors per cell.
+    """
+
+    n: int
+
+    def errors(self, flat: np.ndarray) -> np.ndarray:
+        """The (n, cells, 6) errors of cells given by flat grid indices; a function of each cell."""
+        ...
+
+    def config(self) -> dict:
+        """What the draws depend on (JSON-safe), part of the store's config hash."""
+        ...
+
 
 # Settings (of `sim`) that change how fast a sweep runs, never which outcome a cell gets; a store
 # may be resumed with different values of these.
@@ -158,7 +179,10 @@ def _strip_execution(value: Any) -> Any:
 
 
 def outcome_config(
-    grid: ErrorGrid, task_config: Any, randomize: RandomizeConfig | None = None
+    grid: ErrorGrid,
+    task_config: Any,
+    randomize: RandomizeConfig | None = None,
+    subcell: Mapping | None = None,
 ) -> dict:
     """The config a store's hash covers: the grid and the task config without execution settings.
 
@@ -166,9 +190,12 @@ def outcome_config(
       grid: the error grid.
       task_config: the task's frozen config dataclass (or an equivalent JSON-safe mapping).
       randomize: the physics draws, when they are active.
+      subcell: the sub-cell draws (`CellDraws.config()`), when each cell is simulated at several
+        errors inside it.
 
     Returns:
-      A JSON-safe dict `{"grid": ..., "task": ...}` (plus `"randomize"` when active).
+      A JSON-safe dict `{"grid": ..., "task": ...}` (plus `"randomize"` and `"subcell"` when
+      active).
     """
     task = (
         dataclasses.asdict(task_config)
@@ -178,6 +205,8 @@ def outcome_config(
     out = {"grid": grid.to_attrs(), "task": _strip_execution(task)}
     if randomize is not None and randomize.active:
         out["randomize"] = dataclasses.asdict(randomize)
+    if subcell is not None:
+        out["subcell"] = dict(subcell)
     return out
 
 
@@ -222,7 +251,9 @@ def run_sweep(
     simulator: Simulator | Sequence[Simulator],
     *,
     randomize: RandomizeConfig | None = None,
+    cell_draws: CellDraws | None = None,
     progress: bool = True,
+    desc: str | None = None,
 ) -> SweepSummary:
     """Simulates every cell of `grid` not yet in the store and writes the outcome codes.
 
@@ -233,7 +264,11 @@ def run_sweep(
         `physics_draws` (nominal first) in robustness mode; not closed here. The store's hash
         covers the (first) simulator's `config` without execution settings.
       randomize: the physics draws the simulators were built from (robustness mode).
+      cell_draws: K errors inside each cell in place of its centre (sub-cell outcomes); each
+        goes to every simulator, and the cell gets the majority code and the success rate of
+        all K x draws outcomes.
       progress: whether to show a tqdm bar (cells done, cells/s, env-steps/s) on stderr.
+      desc: the bar's label (the store's name by default).
 
     Returns:
       The summary, also stored as the map's `summary` attribute when this run simulated cells.
@@ -245,15 +280,16 @@ def run_sweep(
     """
     start = time.perf_counter()
     sims = list(simulator) if isinstance(simulator, Sequence) else [simulator]
-    draws = max(randomize.n, 1) if randomize is not None else 1
-    if len(sims) != draws:
-        raise ValueError(f"{len(sims)} simulators for {draws} physics draws")
+    physics = max(randomize.n, 1) if randomize is not None else 1
+    if len(sims) != physics:
+        raise ValueError(f"{len(sims)} simulators for {physics} physics draws")
+    draws = physics * (cell_draws.n if cell_draws is not None else 1)
     batch_size = int(sims[0].batch_size)
     if any(int(s.batch_size) != batch_size for s in sims):
         raise ValueError(f"simulators disagree on the batch size: {[s.batch_size for s in sims]}")
     task_config = sims[0].config
     metadata = dict(sims[0].metadata())
-    if draws > 1:
+    if physics > 1:
         metadata["randomize"] = {
             **dataclasses.asdict(randomize),
             "draws": physics_draws(task_config, randomize)[1],
@@ -261,21 +297,21 @@ def run_sweep(
     amap = acceptance_map.create_or_resume(
         store,
         grid,
-        outcome_config(grid, task_config, randomize),
+        outcome_config(grid, task_config, randomize, cell_draws and cell_draws.config()),
         metadata,
         success_rate=draws > 1,
     )
     done = amap.done_chunks()
     todo = [c for c in acceptance_map.iter_chunks(amap) if not done[c]]
     remaining = sum(math.prod(s.stop - s.start for s in amap.chunk_slices(c)) for c in todo)
-    steps_per_cell = sum(int(s.steps_per_cell) for s in sims)
+    steps_per_cell = sum(int(s.steps_per_cell) for s in sims) * (draws // physics)
     bar = tqdm(
         total=grid.size,
         initial=grid.size - remaining,
         unit="cell",
         disable=not progress,
         dynamic_ncols=True,
-        desc=str(amap.path.name),
+        desc=desc or str(amap.path.name),
     )
     buffers: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
     filled: collections.Counter = collections.Counter()
@@ -314,8 +350,12 @@ def run_sweep(
     in_flight: collections.deque = collections.deque()
     try:
         for batch in _batches(amap, todo, batch_size):
-            errors = pad(grid.errors(batch.flat), batch_size)
-            in_flight.append((batch, [sim.dispatch(errors) for sim in sims]))
+            if cell_draws is None:
+                inside = [grid.errors(batch.flat)]
+            else:
+                inside = cell_draws.errors(batch.flat)
+            thunks = [sim.dispatch(pad(e, batch_size)) for e in inside for sim in sims]
+            in_flight.append((batch, thunks))
             if len(in_flight) > 1:
                 collect(*in_flight.popleft())
         while in_flight:

@@ -1,0 +1,508 @@
+"""The refinement sweep: a coarse acceptance map, then only its uncertain cells, level by level.
+
+Level 0 is an ordinary sweep of the coarse grid (`sweep.run_sweep`) into the store's root. Then,
+for each level `l = 1 .. L` (`multiscale.RefineSpec`), the cells of level `l - 1` whose outcome is
+uncertain are subdivided into blocks of children (`multiscale.py` says how children relate to their
+parent) and only those are simulated. A cell is uncertain when
+
+- a face neighbour on the same level's lattice (wrapping on periodic axes) has another code, the
+  neighbour's code being that of the finest stored cell covering it; or
+- its success rate lies strictly between 0 and 1 (several errors inside the cell, or several
+  physics draws, disagree).
+
+Sub-cell outcomes (`SubcellDraws`): with `samples_per_cell = K > 1`, each cell of every level is
+simulated at K errors drawn inside it, stratified (a Latin hypercube over the cell's non-single
+axes: each axis's K strata hold one draw each) and seeded by `(seed, level, cell key)` alone, so the
+draws do not depend on batching, chunking or resuming. The cell gets the majority code and the
+success rate of its K (x physics draws) outcomes. With K = 1 the cell's centre is simulated.
+
+Durability: the block index of a level (`parent`) is written once, atomically, before any of its
+blocks; blocks are simulated in chunks, and a chunk's done flag is written after its codes, as in
+the level-0 store. Since every choice (blocks, draws) is a function of what is stored, a run
+killed at any point and resumed writes the same bytes as an uninterrupted one.
+"""
+
+import dataclasses
+import functools
+import math
+import os
+import shutil
+import time
+import uuid
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jp
+import numpy as np
+import zarr
+from tqdm import tqdm
+
+from taskpose_mjx.core import acceptance_map, multiscale, store_config
+from taskpose_mjx.core.grid import RY_LIMIT, ErrorGrid
+from taskpose_mjx.core.multiscale import Lattice, RefineSpec
+from taskpose_mjx.outcomes import SUCCEEDED
+from taskpose_mjx.sim import sweep
+from taskpose_mjx.sim.boundary import Simulator, pad
+
+# Cells per chunk of blocks at a refined level; a function of the block shape only, so that a
+# resumed run with another batch size writes the same chunks.
+CHUNK_CELLS = 1024
+_RY = 4
+
+
+@dataclasses.dataclass(frozen=True)
+class RefineConfig:
+    """The refinement sweep (`refine.*` on the command line).
+
+    Attributes:
+      enabled: whether to refine (`refine=true`); `samples_per_cell` applies to a plain sweep too.
+      levels: refined levels above the coarse grid.
+      factor: children per subdivided axis and level.
+      t_target: translation step (m) at which an axis stops being subdivided (0: `levels` only).
+      r_target: rotation step (rad) at which an axis stops being subdivided (0: `levels` only).
+      samples_per_cell: errors simulated inside each cell (1: its centre).
+      seed: seed of the sub-cell draws.
+    """
+
+    enabled: bool = False
+    levels: int = 2
+    factor: int = 2
+    t_target: float = 0.0
+    r_target: float = 0.0
+    samples_per_cell: int = 1
+    seed: int = 0
+
+    def __post_init__(self):
+        self.spec  # validates levels, factor and targets
+        if not (isinstance(self.samples_per_cell, int) and self.samples_per_cell >= 1):
+            raise ValueError(
+                f"refine.samples_per_cell must be a positive integer, got {self.samples_per_cell!r}"
+            )
+        if not isinstance(self.seed, int):
+            raise ValueError(f"refine.seed must be an integer, got {self.seed!r}")
+
+    @property
+    def spec(self) -> RefineSpec:
+        """The lattices' part of the config."""
+        return RefineSpec(self.levels, self.factor, self.t_target, self.r_target)
+
+    def subcell(self, lattice: Lattice, level: int) -> "SubcellDraws | None":
+        """The sub-cell draws of one level, or None with one sample (the centre) per cell."""
+        if self.samples_per_cell == 1:
+            return None
+        return SubcellDraws(lattice, level, self.samples_per_cell, self.seed)
+
+
+def default_config() -> RefineConfig:
+    """Refinement off; `dataclasses.replace(default_config(), enabled=True)` refines two levels."""
+    return RefineConfig()
+
+
+@functools.partial(jax.jit, static_argnames=("k", "d"))
+def _strata(seed, level, keys, k, d):
+    # Per cell, an independent stream from (seed, level, key): a Latin hypercube of k points in d
+    # dimensions, as offsets in [-1/2, 1/2) of the cell's step.
+    base = jax.random.fold_in(jax.random.key(seed), level)
+
+    def one(key):
+        a, b = jax.random.split(jax.random.fold_in(base, key))
+        strata = jp.argsort(jax.random.uniform(a, (k, d)), axis=0)
+        return (strata + jax.random.uniform(b, (k, d))) / k - 0.5
+
+    return jax.vmap(one)(keys)
+
+
+@dataclasses.dataclass(frozen=True)
+class SubcellDraws:
+    """K stratified, seeded errors inside each cell of one level's lattice.
+
+    Attributes:
+      lattice: the level's lattice.
+      level: the level (part of the seed).
+      n: errors per cell.
+      seed: the seed.
+    """
+
+    lattice: Lattice
+    level: int
+    n: int
+    seed: int
+
+    def config(self) -> dict:
+        """What the draws depend on besides the lattice (part of the store's hash)."""
+        return {"samples_per_cell": self.n, "seed": self.seed, "design": "latin hypercube"}
+
+    def errors(self, flat: np.ndarray) -> np.ndarray:
+        """(n, cells, 6) errors of level-0 cells given by flat indices (`sweep.CellDraws`)."""
+        index = np.stack(np.unravel_index(np.asarray(flat), self.lattice.shape), axis=-1)
+        return self.at(np.asarray(flat), index)
+
+    def at(self, keys: np.ndarray, index: np.ndarray) -> np.ndarray:
+        """(n, cells, 6) errors of cells given by their keys and per-axis indices (cells, 6)."""
+        axes = [a for a in range(6) if self.lattice.shape[a] > 1]
+        cells = len(keys)
+        size = max(CHUNK_CELLS, -(-cells // CHUNK_CELLS) * CHUNK_CELLS)  # few compiled sizes
+        padded = np.zeros(size, np.uint32)
+        padded[:cells] = keys
+        offsets = np.asarray(_strata(self.seed, self.level, padded, self.n, len(axes)))[:cells]
+        out = np.broadcast_to(self.lattice.centres(index), (self.n, cells, 6)).copy()
+        steps = np.asarray(self.lattice.steps)[axes]
+        out[..., axes] += np.moveaxis(offsets, 1, 0) * steps
+        # No error has |ry| > pi/2 (the canonical Euler branch): draws of an edge cell stay inside.
+        out[..., _RY] = np.clip(out[..., _RY], -RY_LIMIT, RY_LIMIT)
+        return out
+
+
+@dataclasses.dataclass(frozen=True)
+class LevelSummary:
+    """What one level holds.
+
+    Attributes:
+      level: the level.
+      blocks: refined blocks (level 0: the grid as one block).
+      cells: cells at the level.
+      simulated: cells simulated (unreachable ry cells are not), each `samples x draws` times.
+      simulations: single rollouts behind the level's cells.
+      computed_now: cells this run simulated.
+      uncertain: cells of this level found uncertain (the next level's blocks).
+    """
+
+    level: int
+    blocks: int
+    cells: int
+    simulated: int
+    simulations: int
+    computed_now: int
+    uncertain: int
+
+
+@dataclasses.dataclass(frozen=True)
+class RefineSummary:
+    """What a refinement sweep did; stored as the `refine` group's `summary` attribute.
+
+    Attributes:
+      levels: per level, its summary.
+      simulations: rollouts behind the whole map.
+      uniform_simulations: rollouts a uniform grid at the finest level's step would need.
+      wall_s: wall time of this run.
+    """
+
+    levels: list[LevelSummary]
+    simulations: int
+    uniform_simulations: int
+    wall_s: float
+
+    def line(self) -> str:
+        """The one-line summary printed at the end of a refinement sweep."""
+        per_level = ", ".join(f"level {s.level}: {s.cells} cells" for s in self.levels)
+        return (
+            f"{per_level}; {self.simulations} simulations against {self.uniform_simulations} "
+            f"for the uniform finest grid ({self.uniform_simulations / max(self.simulations, 1):.1f}"
+            f"x); wall {self.wall_s:.1f} s"
+        )
+
+
+def refine_config_hash(root_hash: str, refine: RefineConfig) -> str:
+    """The hash of a refinement: the level-0 map's hash and the refinement's settings."""
+    settings = dataclasses.asdict(refine)
+    del settings["enabled"]
+    return store_config.config_hash({"root": root_hash, "refine": settings})
+
+
+def _refine_attrs(grid: ErrorGrid, root_hash: str, refine: RefineConfig) -> dict:
+    lattices = multiscale.level_lattices(grid, refine.spec)
+    settings = dataclasses.asdict(refine)
+    del settings["enabled"]
+    return {
+        "refine": settings,
+        "factors": [list(f) for f in multiscale.level_factors(grid, refine.spec)],
+        "lattices": [lat.to_attrs() for lat in lattices],
+        "root_config_hash": root_hash,
+        "config_hash": refine_config_hash(root_hash, refine),
+    }
+
+
+def _atomic_group(parent: Path, name: str, build) -> None:
+    # Built in a sibling temp directory and renamed into place: a crash leaves it whole or absent.
+    tmp = parent / f".{name}.{uuid.uuid4().hex}.creating"
+    try:
+        group = zarr.open_group(acceptance_map._DurableLocalStore(tmp), mode="w-", zarr_format=3)
+        build(group)
+        acceptance_map._fsync_dir(tmp)
+        os.rename(tmp, parent / name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    acceptance_map._fsync_dir(parent)
+
+
+def _open_refine(path: Path, grid: ErrorGrid, root_hash: str, refine: RefineConfig) -> zarr.Group:
+    attrs = _refine_attrs(grid, root_hash, refine)
+    if not (path / multiscale.REFINE_GROUP).exists():
+        for stale in path.glob(f".{multiscale.REFINE_GROUP}.*.creating"):
+            shutil.rmtree(stale, ignore_errors=True)
+        _atomic_group(path, multiscale.REFINE_GROUP, lambda g: g.attrs.update(attrs))
+    root = acceptance_map._open_group(path, writable=True)
+    group = root[multiscale.REFINE_GROUP]
+    old = group.attrs.get("config_hash")
+    if old != attrs["config_hash"]:
+        diff = store_config.config_diff(dict(group.attrs).get("refine", {}), attrs["refine"])
+        raise acceptance_map.AcceptanceMapError(
+            f"{path} was refined with config hash {old}, this run has {attrs['config_hash']}; "
+            f"refusing to resume. Differences (store -> run): {'; '.join(diff) or 'the level-0 map'}"
+            ". Choose another store= path or delete the old store."
+        )
+    return group
+
+
+def uncertain_cells(amap: multiscale.MultiscaleMap, level: int) -> np.ndarray:
+    """Keys of the cells of `level` whose outcome is uncertain (sorted).
+
+    A cell is uncertain when its success rate is strictly between 0 and 1, or a face neighbour
+    on its level's lattice (wrapping on periodic axes, none beyond a non-periodic edge) has
+    another code; the neighbour's code is that of the finest stored cell covering its centre.
+
+    Args:
+      amap: the map, complete up to `level`.
+      level: the level whose cells are examined.
+
+    Returns:
+      int64 keys of the level's cells.
+    """
+    lattice = amap.lattices[level]
+    codes = amap.codes(level)
+    rates = amap.rates(level)
+    index = amap.cell_index(level)
+    uncertain = np.zeros(len(codes), bool)
+    if rates is not None:
+        uncertain |= (rates > 0) & (rates < 1)
+    for axis in range(6):
+        k = lattice.shape[axis]
+        if k == 1:
+            continue
+        for step in (-1, 1):
+            other = index.copy()
+            other[:, axis] += step
+            if lattice.periodic[axis]:
+                other[:, axis] %= k
+                valid = np.ones(len(other), bool)
+            else:
+                valid = (other[:, axis] >= 0) & (other[:, axis] < k)
+                other[:, axis] = np.clip(other[:, axis], 0, k - 1)
+            at, key = multiscale.descend(
+                amap.grid.shape, amap.factors, amap.child_tables(), other, level, np
+            )
+            neighbour = amap.code_at(at, key)
+            uncertain |= valid & (neighbour != codes)
+    return np.flatnonzero(uncertain).astype(np.int64)
+
+
+def _write_level(path: Path, level: int, parents: np.ndarray, block, rate: bool) -> None:
+    size = math.prod(block)
+    per_chunk = max(1, CHUNK_CELLS // size)
+    n = len(parents)
+    chunks = -(-n // per_chunk)
+
+    def build(g: zarr.Group) -> None:
+        p = g.create_array("parent", shape=(n,), chunks=(max(n, 1),), dtype="int64", fill_value=-1)
+        if n:
+            p[...] = parents
+        layout = {"shape": (n, size), "chunks": (per_chunk, size)}
+        g.create_array("outcome", **layout, dtype="uint8", fill_value=0)
+        if rate:
+            g.create_array("success_rate", **layout, dtype="float16", fill_value=0.0)
+        g.create_array("done", shape=(max(chunks, 1),), chunks=(1,), dtype="uint8", fill_value=0)
+        g.attrs.update({"level": level, "block_shape": list(block), "chunks": chunks})
+
+    name = multiscale.level_name(level)
+    refine_dir = path / multiscale.REFINE_GROUP
+    for stale in refine_dir.glob(f".{name}.*.creating"):
+        shutil.rmtree(stale, ignore_errors=True)
+    _atomic_group(refine_dir, name, build)
+
+
+def run_refine(
+    store: str | os.PathLike,
+    grid: ErrorGrid,
+    simulator: Simulator | Sequence[Simulator],
+    refine: RefineConfig,
+    *,
+    randomize: sweep.RandomizeConfig | None = None,
+    progress: bool = True,
+) -> RefineSummary:
+    """The coarse map, then each level's uncertain cells, into one multiscale store.
+
+    Args:
+      store: the store directory; created, or resumed when its config hashes match.
+      grid: the coarse (level-0) grid.
+      simulator: the batch simulator, or one per physics draw (nominal first); not closed here.
+      refine: levels, factor, target steps and sub-cell samples.
+      randomize: the physics draws the simulators were built from (robustness mode).
+      progress: whether to show a bar per level (its cells done, the cells left at it).
+
+    Returns:
+      The summary, also stored as the `refine` group's `summary` attribute.
+
+    Raises:
+      acceptance_map.AcceptanceMapError: when the store cannot be created or resumed (another
+        config hash at level 0 or for the refinement).
+      ValueError: as `sweep.run_sweep`.
+    """
+    start = time.perf_counter()
+    path = Path(store)
+    sims = list(simulator) if isinstance(simulator, Sequence) else [simulator]
+    lattices = multiscale.level_lattices(grid, refine.spec)
+    factors = multiscale.level_factors(grid, refine.spec)
+    sweep.run_sweep(
+        path,
+        grid,
+        sims if len(sims) > 1 else sims[0],
+        randomize=randomize,
+        cell_draws=refine.subcell(lattices[0], 0),
+        progress=progress,
+        desc="level 0",
+    )
+    root_hash = acceptance_map.open_acceptance(path).attrs["config_hash"]
+    _open_refine(path, grid, root_hash, refine)
+    draws = len(sims) * refine.samples_per_cell
+    computed = [0] * len(lattices)
+    for level in range(1, len(lattices)):
+        amap = multiscale.open_multiscale(path)
+        if amap.depth < level:  # the level's blocks are not chosen yet
+            parents = uncertain_cells(amap, level - 1)
+            _write_level(path, level, parents, factors[level - 1], draws > 1)
+            amap = multiscale.open_multiscale(path)
+        computed[level] = _simulate_level(
+            amap, level, sims, refine.subcell(lattices[level], level), draws, progress
+        )
+    amap = multiscale.open_multiscale(path)
+    summary = _summary(amap, computed, draws, time.perf_counter() - start)
+    if any(computed):
+        group = acceptance_map._open_group(path, writable=True)
+        group[multiscale.REFINE_GROUP].attrs.update(summary=dataclasses.asdict(summary))
+        acceptance_map._consolidate(path)
+    return summary
+
+
+def _summary(amap, computed, draws, wall) -> RefineSummary:
+    levels = []
+    for level in range(amap.depth + 1):
+        cells = len(amap.codes(level))
+        reachable = int((~multiscale.unreachable(amap.lattices[level], amap.cell_index(level))).sum())
+        uncertain = (
+            int(amap.blocks(level + 1)) if level < amap.depth else len(uncertain_cells(amap, level))
+        )
+        levels.append(
+            LevelSummary(
+                level=level,
+                blocks=1 if level == 0 else amap.blocks(level),
+                cells=cells,
+                simulated=reachable,
+                simulations=reachable * draws,
+                computed_now=computed[level] if level < len(computed) else 0,
+                uncertain=uncertain,
+            )
+        )
+    uniform = _reachable_cells(amap.lattices[-1]) * draws
+    return RefineSummary(levels, sum(s.simulations for s in levels), uniform, wall)
+
+
+def _reachable_cells(lattice: Lattice) -> int:
+    # Only ry decides reachability: its reachable values times the cells of the other axes.
+    ry = np.zeros((lattice.shape[_RY], 6), np.int64)
+    ry[:, _RY] = np.arange(lattice.shape[_RY])
+    reachable = int((~multiscale.unreachable(lattice, ry)).sum())
+    return reachable * (lattice.size // lattice.shape[_RY])
+
+
+def _simulate_level(amap, level, sims, subcell, draws, progress) -> int:
+    """Simulates the chunks of blocks of `level` that are not flagged done; returns cells done."""
+    name = f"{multiscale.REFINE_GROUP}/{multiscale.level_name(level)}"
+    group = acceptance_map._open_group(amap.path, writable=True)[name]
+    done = group["done"][...].astype(bool)[: group.attrs["chunks"]]
+    n_blocks = amap.blocks(level)
+    size = math.prod(amap.factors[level - 1])
+    per_chunk = group["outcome"].chunks[0]
+    lattice = amap.lattices[level]
+    index = amap.cell_index(level)
+    parent_codes = amap.codes(level - 1)[np.repeat(group["parent"][...], size)]
+    parent_rates = amap.rates(level - 1)
+    if parent_rates is not None:
+        parent_rates = parent_rates[np.repeat(group["parent"][...], size)]
+    todo = [c for c in range(len(done)) if not done[c]]
+    cells_left = sum(min(per_chunk, n_blocks - c * per_chunk) * size for c in todo)
+    batch_size = int(sims[0].batch_size)
+    bar = tqdm(
+        total=n_blocks * size,
+        initial=n_blocks * size - cells_left,
+        unit="cell",
+        disable=not progress,
+        dynamic_ncols=True,
+        desc=f"level {level}",
+    )
+    computed = 0
+
+    def dispatch(chunk: int):
+        lo, hi = chunk * per_chunk * size, min((chunk + 1) * per_chunk, n_blocks) * size
+        keys = np.arange(lo, hi)
+        skip = multiscale.unreachable(lattice, index[lo:hi])
+        run = keys[~skip]
+        if subcell is None:
+            inside = [lattice.centres(index[run])]
+        else:
+            inside = list(subcell.at(run, index[run]))
+        thunks = []
+        for errors in inside:
+            padded = pad(errors, batch_size) if len(run) else np.zeros((0, 6))
+            for i in range(0, len(padded), batch_size):
+                thunks.append([s.dispatch(padded[i : i + batch_size]) for s in sims])
+        return chunk, lo, hi, skip, thunks
+
+    def collect(chunk, lo, hi, skip, thunks):
+        nonlocal computed
+        n_run = int((~skip).sum())
+        codes = np.zeros((draws, n_run), np.uint8)
+        if thunks:
+            batches = -(-n_run // batch_size)
+            for d in range(draws // len(sims)):
+                for s in range(len(sims)):
+                    row = d * len(sims) + s
+                    got = [np.asarray(thunks[d * batches + b][s]()) for b in range(batches)]
+                    codes[row] = np.concatenate(got)[:n_run]
+        outcome = np.zeros(hi - lo, np.uint8)
+        rate = np.zeros(hi - lo)
+        outcome[~skip] = codes[0] if draws == 1 else sweep.majority_code(codes)
+        rate[~skip] = np.isin(codes, SUCCEEDED).mean(0) if n_run else 0.0
+        # Unreachable children (ry beyond pi/2) take their parent's outcome.
+        outcome[skip] = parent_codes[lo:hi][skip]
+        if parent_rates is not None:
+            rate[skip] = parent_rates[lo:hi][skip]
+        rows = slice(lo // size, hi // size)
+        group["outcome"][rows] = outcome.reshape(-1, size)
+        if "success_rate" in group:
+            group["success_rate"][rows] = rate.reshape(-1, size).astype(np.float16)
+        group["done"][chunk] = 1
+        computed += hi - lo
+        bar.update(hi - lo)
+        bar.set_postfix_str(f"left {n_blocks * size - bar.n}", refresh=False)
+
+    in_flight = []
+    try:
+        for chunk in todo:
+            in_flight.append(dispatch(chunk))
+            if len(in_flight) > 1:
+                collect(*in_flight.pop(0))
+        while in_flight:
+            collect(*in_flight.pop(0))
+    finally:
+        bar.close()
+    return computed
+
+
+def outcome_summary(amap: multiscale.MultiscaleMap) -> dict[str, Any]:
+    """Counts of each code at each level (for reports)."""
+    return {
+        f"level_{level}": np.bincount(amap.codes(level), minlength=5).tolist()
+        for level in range(amap.depth + 1)
+    }
