@@ -2,6 +2,7 @@
 #   taskpose-sweep                                   # grasp of the cracker box on the grasp grid
 #   taskpose-sweep grid=quickstart sim=native        # a small grid on CPU cores
 #   taskpose-sweep -m object=cracker_box,mug         # one store per object
+#   taskpose-sweep refine=true refine.levels=2 refine.samples_per_cell=4   # a multiscale map
 # Re-running the same command resumes; `store=PATH` picks another store.
 defaults:
   - task: grasp
@@ -14,6 +15,21 @@ defaults:
 
 store: maps/${hydra:runtime.choices.task}/${hydra:runtime.choices.object}.zarr
 progress: true
+
+# Refinement (taskpose_mjx.sim.refine), off unless refine=true (short for refine.enabled=true): the
+# grid as level 0, then `levels` levels of only the uncertain cells (a neighbour with another code,
+# or a success rate strictly between 0 and 1), each split into `factor` children per axis until
+# the axis's step is at most its target (t_target in m, r_target in rad; 0: no target), into one
+# multiscale store. samples_per_cell: stratified, seeded errors simulated inside each cell (1: its
+# centre); above 1 it applies to a plain sweep too and stores each cell's success rate.
+refine:
+  enabled: false
+  levels: 2
+  factor: 2
+  t_target: 0.0
+  r_target: 0.0
+  samples_per_cell: 1
+  seed: 0
 
 sim:
   # Robustness mode: simulate each cell under n physics draws (the nominal one first), writing

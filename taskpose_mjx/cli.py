@@ -22,13 +22,17 @@ from typing import Any
 import numpy as np
 
 from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.core.multiscale import Lattice
 from taskpose_mjx.sim import tasks
+from taskpose_mjx.sim.refine import RefineConfig
 from taskpose_mjx.sim.sweep import RandomizeConfig, physics_draws
 
 TASK_KEYS = ("task", "object", "gripper", "sim")
 GRID_KEYS = ("t_limits", "t_step", "r_limits", "r_step")
-SWEEP_KEYS = frozenset({*TASK_KEYS, "grid", "store", "progress"})
-RENDER_KEYS = frozenset({*SWEEP_KEYS, "error", "out_dir", "width", "height"})
+SWEEP_KEYS = frozenset({*TASK_KEYS, "grid", "store", "progress", "refine"})
+RENDER_KEYS = frozenset(
+    {*TASK_KEYS, "grid", "store", "progress", "error", "out_dir", "width", "height"}
+)
 EXIT_BAD_CONFIG = 2
 
 
@@ -48,6 +52,7 @@ class SweepJob:
       progress: whether to show a progress bar.
       randomize: the physics draws (`sim.randomize`).
       draw_configs: the task config of each draw, the nominal one first (one when not randomised).
+      refine: the refinement and sub-cell samples (`refine.*`).
     """
 
     task: tasks.Task
@@ -57,6 +62,7 @@ class SweepJob:
     progress: bool
     randomize: RandomizeConfig
     draw_configs: list
+    refine: RefineConfig = RefineConfig()
 
 
 def grid_from_dict(d: Mapping) -> ErrorGrid:
@@ -112,7 +118,7 @@ def _task_config(d: Mapping, task_name: str) -> tuple[tasks.Task, Any]:
 
 def _check_keys(d: Mapping, allowed: frozenset) -> None:
     unknown = sorted(set(d) - allowed)
-    missing = sorted(allowed - set(d) - {"progress"})
+    missing = sorted(allowed - set(d) - {"progress", "refine"})
     if unknown or missing:
         raise ConfigError(f"config: unknown top-level keys {unknown}, missing {missing}")
 
@@ -141,7 +147,12 @@ def sweep_job(d: Mapping, task_name: str) -> SweepJob:
     except ValueError as e:
         raise ConfigError(str(e)) from None
     progress = bool(d.get("progress", True))
-    return SweepJob(task, task_config, grid, Path(d["store"]), progress, randomize, configs)
+    try:
+        refine = RefineConfig(**d["refine"])
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"refine: {e}") from None
+    store = Path(d["store"])
+    return SweepJob(task, task_config, grid, store, progress, randomize, configs, refine)
 
 
 def _fail(prog: str, e: Exception) -> None:
@@ -164,29 +175,50 @@ def _sweep_app(cfg: Any) -> None:
         check_resumable,
         open_acceptance,
     )
+    from taskpose_mjx.sim import refine
     from taskpose_mjx.sim.sweep import outcome_config, run_sweep
 
     try:
         job = sweep_job(*_resolved(cfg))
         # Refuse a store that cannot be resumed before a simulator is built or compiled.
-        config = outcome_config(job.grid, job.task.resolve_config(job.task_config), job.randomize)
+        draws = job.refine.subcell(Lattice.of_grid(job.grid), 0)
+        config = outcome_config(
+            job.grid,
+            job.task.resolve_config(job.task_config),
+            job.randomize,
+            draws and draws.config(),
+        )
         resuming = check_resumable(job.store, config)
+        if job.refine.enabled:
+            refine.check_refinable(job.store, config, job.refine)
     except Exception as e:  # noqa: BLE001 - any config failure becomes the one-line message
         _fail("taskpose-sweep", e)
-    if resuming and open_acceptance(job.store).complete == 1.0:
+    if not job.refine.enabled and resuming and open_acceptance(job.store).complete == 1.0:
         print(f"{job.store}: complete, nothing to simulate ({job.grid.size} cells)")
         return
     simulators = []
     try:
         for draw in job.draw_configs:
             simulators.append(job.task.make_simulator(draw))
-        summary = run_sweep(
-            job.store,
-            job.grid,
-            simulators if job.randomize.active else simulators[0],
-            randomize=job.randomize,
-            progress=job.progress,
-        )
+        sims = simulators if job.randomize.active else simulators[0]
+        if job.refine.enabled:
+            summary = refine.run_refine(
+                job.store,
+                job.grid,
+                sims,
+                job.refine,
+                randomize=job.randomize,
+                progress=job.progress,
+            )
+        else:
+            summary = run_sweep(
+                job.store,
+                job.grid,
+                sims,
+                randomize=job.randomize,
+                cell_draws=draws,
+                progress=job.progress,
+            )
     except AcceptanceMapError as e:
         _fail("taskpose-sweep", e)
     finally:
@@ -271,8 +303,19 @@ def _hydra_main(app: Any, config_name: str) -> None:
     hydra.main(version_base=None, config_path=conf, config_name=config_name)(app)()
 
 
+def refine_shorthand(argv: list[str]) -> list[str]:
+    """`refine=true` / `refine=false` as `refine.enabled=...` (Hydra cannot set a node to a bool)."""
+    return [
+        f"refine.enabled={a.split('=', 1)[1]}"
+        if a.split("=", 1)[0] in ("refine", "+refine") and "=" in a
+        else a
+        for a in argv
+    ]
+
+
 def sweep_main() -> None:
     """`taskpose-sweep`: simulate a grid into an acceptance map (Hydra overrides as arguments)."""
+    sys.argv[1:] = refine_shorthand(sys.argv[1:])
     _hydra_main(_sweep_app, "config")
 
 

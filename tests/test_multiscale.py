@@ -2,7 +2,6 @@
 
 import math
 
-import jax
 import jax.numpy as jp
 import numpy as np
 import pytest
@@ -10,13 +9,10 @@ from scipy.spatial.transform import Rotation
 
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.core.multiscale import (
-    Lattice,
     MultiscaleAcceptance,
     RefineSpec,
     level_factors,
-    level_lattices,
 )
-from taskpose_mjx.core.rotation_set import success_probability_rotation_set
 from taskpose_mjx.core.success_probability import success_probability
 
 

@@ -283,7 +283,7 @@ class MultiscaleAcceptance:
         """
         index, inside = finest_index(self.lattices[-1], errors, xp)
         level, key = descend(self.grid.shape, self.factors, self.child_block, index, self.depth, xp)
-        dtype = xp.result_type(float, *[v.dtype for v in (self.level0, *self.values)])
+        dtype = xp.result_type(xp.float32, *[v.dtype for v in (self.level0, *self.values)])
         value = self.level0.reshape(-1).astype(dtype)[xp.where(level == 0, key, 0)]
         leaf, offset = key, self.grid.size
         for m, values in enumerate(self.values, start=1):

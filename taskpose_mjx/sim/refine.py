@@ -75,7 +75,7 @@ class RefineConfig:
     seed: int = 0
 
     def __post_init__(self):
-        self.spec  # validates levels, factor and targets
+        RefineSpec(self.levels, self.factor, self.t_target, self.r_target)  # validates them
         if not (isinstance(self.samples_per_cell, int) and self.samples_per_cell >= 1):
             raise ValueError(
                 f"refine.samples_per_cell must be a positive integer, got {self.samples_per_cell!r}"
@@ -206,22 +206,50 @@ class RefineSummary:
 
 def refine_config_hash(root_hash: str, refine: RefineConfig) -> str:
     """The hash of a refinement: the level-0 map's hash and the refinement's settings."""
-    settings = dataclasses.asdict(refine)
-    del settings["enabled"]
-    return store_config.config_hash({"root": root_hash, "refine": settings})
+    return store_config.config_hash({"root": root_hash, "refine": _settings(refine)})
 
 
 def _refine_attrs(grid: ErrorGrid, root_hash: str, refine: RefineConfig) -> dict:
     lattices = multiscale.level_lattices(grid, refine.spec)
-    settings = dataclasses.asdict(refine)
-    del settings["enabled"]
     return {
-        "refine": settings,
+        "refine": _settings(refine),
         "factors": [list(f) for f in multiscale.level_factors(grid, refine.spec)],
         "lattices": [lat.to_attrs() for lat in lattices],
         "root_config_hash": root_hash,
         "config_hash": refine_config_hash(root_hash, refine),
     }
+
+
+def check_refinable(path: str | os.PathLike, root_config: dict, refine: RefineConfig) -> None:
+    """Refuses, without writing, a store refined with other settings (before any simulation).
+
+    Args:
+      path: the store directory.
+      root_config: the level-0 map's outcome-relevant config (`sweep.outcome_config`).
+      refine: the refinement this run asks for.
+
+    Raises:
+      acceptance_map.AcceptanceMapError: when the store holds a refinement of another hash.
+    """
+    group = Path(path) / multiscale.REFINE_GROUP
+    if not group.is_dir():
+        return
+    stored = dict(multiscale.open_multiscale(path).attrs)
+    digest = refine_config_hash(store_config.config_hash(root_config), refine)
+    if stored.get("config_hash") != digest:
+        diff = store_config.config_diff(stored.get("refine", {}), _settings(refine))
+        raise acceptance_map.AcceptanceMapError(
+            f"{path} was refined with config hash {stored.get('config_hash')}, this run has "
+            f"{digest}; refusing to resume. Differences (store -> run): "
+            f"{'; '.join(diff) or 'the level-0 map'}. Choose another store= path or delete the "
+            "old store."
+        )
+
+
+def _settings(refine: RefineConfig) -> dict:
+    settings = dataclasses.asdict(refine)
+    del settings["enabled"]
+    return settings
 
 
 def _atomic_group(parent: Path, name: str, build) -> None:
@@ -247,7 +275,7 @@ def _open_refine(path: Path, grid: ErrorGrid, root_hash: str, refine: RefineConf
     group = root[multiscale.REFINE_GROUP]
     old = group.attrs.get("config_hash")
     if old != attrs["config_hash"]:
-        diff = store_config.config_diff(dict(group.attrs).get("refine", {}), attrs["refine"])
+        diff = store_config.config_diff(dict(group.attrs).get("refine", {}), _settings(refine))
         raise acceptance_map.AcceptanceMapError(
             f"{path} was refined with config hash {old}, this run has {attrs['config_hash']}; "
             f"refusing to resume. Differences (store -> run): {'; '.join(diff) or 'the level-0 map'}"
@@ -389,7 +417,9 @@ def _summary(amap, computed, draws, wall) -> RefineSummary:
     levels = []
     for level in range(amap.depth + 1):
         cells = len(amap.codes(level))
-        reachable = int((~multiscale.unreachable(amap.lattices[level], amap.cell_index(level))).sum())
+        reachable = int(
+            (~multiscale.unreachable(amap.lattices[level], amap.cell_index(level))).sum()
+        )
         uncertain = (
             int(amap.blocks(level + 1)) if level < amap.depth else len(uncertain_cells(amap, level))
         )

@@ -31,6 +31,7 @@ from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.outcomes import SUCCEEDED, Outcome
 from taskpose_mjx.sim.boundary import Simulator, pad
 
+
 class CellDraws(Protocol):
     """Errors inside each cell (sub-cell outcomes), simulated in place of the cell's centre.
 

@@ -1,0 +1,238 @@
+"""Tests of the refinement sweep against the analytic fake simulator of the sweep tests."""
+
+import dataclasses
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from taskpose_mjx.cli import refine_shorthand
+from taskpose_mjx.core import acceptance_map, multiscale
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.sim.refine import RefineConfig, SubcellDraws, run_refine
+from taskpose_mjx.sim.sweep import run_sweep
+
+TESTS = Path(__file__).parent
+sys.path.insert(0, str(TESTS))
+import test_sweep as fake  # noqa: E402  (the sweep tests' fake simulator)
+
+
+def slice_grid() -> ErrorGrid:
+    """tx, ty ±2 cm at 1 cm, rz periodic at 30°: 5 x 5 x 1 x 1 x 1 x 12 = 300 cells."""
+    return ErrorGrid((0.02, 0.02, 0.0), 0.01, (0.0, 0.0, np.pi), np.pi / 6)
+
+
+REFINE = RefineConfig(enabled=True)
+FAKE = fake.FakeConfig()
+
+
+def refined(store, cfg=REFINE, sim_cfg=FAKE, grid=None):
+    grid = slice_grid() if grid is None else grid
+    return run_refine(store, grid, fake.FakeSimulator(sim_cfg), cfg, progress=False)
+
+
+def finest_codes(store) -> tuple[np.ndarray, np.ndarray]:
+    """The map's codes and the fake's true codes at every centre of the finest lattice."""
+    amap = multiscale.open_multiscale(store)
+    fine = amap.lattices[-1]
+    index = np.stack(np.unravel_index(np.arange(fine.size), fine.shape), axis=-1)
+    level, key = multiscale.descend(
+        amap.grid.shape, amap.factors, amap.child_tables(), index, amap.depth, np
+    )
+    return amap.code_at(level, key), fake.fake_outcome(fine.centres(index))
+
+
+def test_refinement_reaches_the_fine_labels_with_fewer_simulations(tmp_path):
+    summary = refined(tmp_path / "m.zarr")
+    got, truth = finest_codes(tmp_path / "m.zarr")
+    assert len(summary.levels) == 3 and summary.uniform_simulations == len(truth) == 19200
+    assert np.mean(got == truth) >= 0.99
+    assert summary.simulations * 3 < summary.uniform_simulations
+    # Level 0 alone misjudges many fine cells: the refinement is what fixes them.
+    coarse = multiscale.open_multiscale(tmp_path / "m.zarr")
+    index = multiscale.finest_index(
+        coarse.lattices[0],
+        coarse.lattices[-1].centres(
+            np.stack(np.unravel_index(np.arange(len(truth)), coarse.lattices[-1].shape), -1)
+        ),
+        np,
+    )[0]
+    level0 = coarse.codes(0)[np.ravel_multi_index(tuple(index.T), coarse.grid.shape)]
+    assert np.mean(level0 == truth) < 0.95
+    # The level-2 cells are the finest lattice's own: their codes are the fake's exactly.
+    amap = multiscale.open_multiscale(tmp_path / "m.zarr")
+    centres = amap.lattices[2].centres(amap.cell_index(2))
+    np.testing.assert_array_equal(amap.codes(2), fake.fake_outcome(centres))
+    # Re-running finds everything done.
+    again = refined(tmp_path / "m.zarr")
+    assert not any(s.computed_now for s in again.levels)
+
+
+class SeamSimulator(fake.FakeSimulator):
+    """Success where sin(rz) > 0 and |tx| <= 1 cm: an outcome boundary on the rz = ±pi seam."""
+
+    def dispatch(self, errors):
+        tx, rz = errors[:, 0], errors[:, 5]
+        codes = np.where((np.sin(rz) > 1e-9) & (np.abs(tx) <= 0.01 + 1e-9), 2, 1)
+        return lambda: codes.astype(np.uint8)
+
+
+def test_the_periodic_seam_and_single_value_axes(tmp_path):
+    grid = slice_grid()
+    cfg = RefineConfig(enabled=True)
+    run_refine(tmp_path / "m.zarr", grid, SeamSimulator(fake.FakeConfig()), cfg, progress=False)
+    amap = multiscale.open_multiscale(tmp_path / "m.zarr")
+    assert amap.factors[0] == (2, 2, 1, 1, 1, 2)  # tz, rx, ry hold one value: never split
+    index = amap.cell_index(1)
+    assert index[:, 2:5].max() == 0
+    k = amap.lattices[1].shape[5]
+    assert {0, 1, k - 2, k - 1} <= set(np.unique(index[:, 5]))  # blocks on both sides of the seam
+    # Cell rz = -pi's children lie at -pi -/+ 7.5 degrees: the first one is rz = +172.5 degrees.
+    centres = amap.lattices[1].centres(index)
+    seam = index[:, 5] == 0
+    assert np.allclose(centres[seam, 5], -np.pi - np.pi / 24)
+    fine = amap.lattices[-1]
+    index = np.stack(np.unravel_index(np.arange(fine.size), fine.shape), axis=-1)
+    level, key = multiscale.descend(
+        grid.shape, amap.factors, amap.child_tables(), index, amap.depth, np
+    )
+    sim = SeamSimulator(fake.FakeConfig())
+    truth = sim.dispatch(fine.centres(index))()
+    assert np.mean(amap.code_at(level, key) == truth) >= 0.99
+
+
+def test_target_steps_stop_an_axis(tmp_path):
+    cfg = RefineConfig(enabled=True, levels=3, r_target=np.pi / 12)
+    refined(tmp_path / "m.zarr", cfg=cfg)
+    amap = multiscale.open_multiscale(tmp_path / "m.zarr")
+    assert [f[5] for f in amap.factors] == [2, 1, 1] and [f[0] for f in amap.factors] == [2, 2, 2]
+    assert np.isclose(amap.lattices[-1].steps[5], np.pi / 12)
+    assert np.isclose(amap.lattices[-1].steps[0], 0.00125)
+
+
+def test_subcell_draws_are_stratified_seeded_and_a_function_of_the_cell():
+    lattice = multiscale.Lattice.of_grid(slice_grid())
+    draws = SubcellDraws(lattice, level=0, n=5, seed=7)
+    flat = np.arange(lattice.size)
+    errors = draws.errors(flat)
+    assert errors.shape == (5, lattice.size, 6)
+    again = SubcellDraws(lattice, level=0, n=5, seed=7).errors(flat[::-1][:40])
+    np.testing.assert_array_equal(again, errors[:, flat[::-1][:40]])  # any batch, same draws
+    other = SubcellDraws(lattice, level=0, n=5, seed=8).errors(flat)
+    assert not np.allclose(other, errors)
+    assert not np.allclose(SubcellDraws(lattice, 1, 5, 7).errors(flat), errors)
+    centres = lattice.centres(np.stack(np.unravel_index(flat, lattice.shape), -1))
+    offsets = (errors - centres) / np.asarray(lattice.steps)
+    np.testing.assert_array_equal(offsets[..., 2:5], 0.0)  # single-value axes stay put
+    for axis in (0, 1, 5):
+        assert np.all(np.abs(offsets[..., axis]) <= 0.5)
+        strata = np.sort(np.floor((offsets[..., axis] + 0.5) * 5), axis=0)
+        np.testing.assert_array_equal(strata, np.arange(5)[:, None] * np.ones(lattice.size))
+
+
+def test_subcell_rates_are_reproducible_by_seed(tmp_path):
+    grid = slice_grid()
+    lattice = multiscale.Lattice.of_grid(grid)
+
+    def rates(name, seed, batch):
+        sim = fake.FakeSimulator(fake.FakeConfig(sim=fake.FakeSimConfig(batch_size=batch)))
+        draws = SubcellDraws(lattice, 0, 8, seed)
+        run_sweep(tmp_path / name, grid, sim, cell_draws=draws, progress=False)
+        return acceptance_map.open_acceptance(tmp_path / name).success_rate[...]
+
+    a, b, c = rates("a.zarr", 3, 64), rates("b.zarr", 3, 17), rates("c.zarr", 4, 64)
+    assert a.tobytes() == b.tobytes()
+    mixed = (a > 0) & (a < 1)
+    assert mixed.sum() > 10 and not np.array_equal(a, c)
+    # Against an independent count: the fake's outcomes at the same draws.
+    errors = SubcellDraws(lattice, 0, 8, 3).errors(np.arange(grid.size))
+    expected = np.isin(fake.fake_outcome(errors), (2, 3)).mean(0).reshape(grid.shape)
+    np.testing.assert_allclose(a, expected, atol=1e-3)
+
+
+def test_soft_acceptance_scores_the_rates(tmp_path):
+    from taskpose_mjx.core.success_probability import success_probability
+
+    cfg = RefineConfig(enabled=True, levels=1, samples_per_cell=4)
+    refined(tmp_path / "m.zarr", cfg=cfg, sim_cfg=fake.FakeConfig(threshold=0.012))
+    amap = multiscale.open_multiscale(tmp_path / "m.zarr")
+    soft, hard = amap.acceptance(soft=True), amap.acceptance()
+    rng = np.random.default_rng(0)
+    samples = np.tile(np.eye(4), (500, 1, 1))
+    samples[:, :2, 3] = rng.uniform(-0.025, 0.025, size=(500, 2))
+    # rz off the exact centre: with an even factor a parent's centre is a tie between children.
+    rz = rng.uniform(-0.2, 0.2, size=500)
+    samples[:, 0, 0] = samples[:, 1, 1] = np.cos(rz)
+    samples[:, 1, 0], samples[:, 0, 1] = np.sin(rz), -np.sin(rz)
+    p_soft = float(success_probability(soft, amap.grid, np.eye(4), samples))
+    p_hard = float(success_probability(hard, amap.grid, np.eye(4), samples))
+    errors = np.concatenate([samples[:, :3, 3], np.zeros((500, 2)), rz[:, None]], 1)
+    values, _, _ = soft.lookup(errors, np)
+    assert np.isclose(p_soft, np.mean(values), atol=1e-6) and 0 < p_soft < 1
+    assert p_soft != p_hard
+
+
+def test_changed_refinement_is_refused_naming_the_difference(tmp_path):
+    refined(tmp_path / "m.zarr", cfg=RefineConfig(enabled=True, levels=1))
+    with pytest.raises(acceptance_map.AcceptanceMapError, match="levels: 1 -> 2"):
+        refined(tmp_path / "m.zarr", cfg=RefineConfig(enabled=True, levels=2))
+
+
+def test_refine_shorthand():
+    assert refine_shorthand(["refine=true", "refine.levels=3", "x=1"]) == [
+        "refine.enabled=true",
+        "refine.levels=3",
+        "x=1",
+    ]
+
+
+def _refine_script(store: Path, sleep: float) -> list[str]:
+    code = (
+        f"import sys; sys.path.insert(0, {str(TESTS)!r}); import test_refine as t; "
+        "print('ready', flush=True); "
+        f"t.refined({str(store)!r}, cfg=t.RefineConfig(enabled=True, samples_per_cell=2), "
+        f"sim_cfg=t.fake.FakeConfig(sim=t.fake.FakeSimConfig(batch_size=64, sleep={sleep})))"
+    )
+    return [sys.executable, "-c", code]
+
+
+def _array_bytes(store: Path) -> dict[str, bytes]:
+    """Every file of the store but the root's and `refine`'s group metadata (wall times)."""
+    groups = {store / "zarr.json", store / multiscale.REFINE_GROUP / "zarr.json"}
+    return {
+        str(p.relative_to(store)): p.read_bytes()
+        for p in store.rglob("*")
+        if p.is_file() and p not in groups
+    }
+
+
+def test_sigkill_during_refinement_then_resume_is_byte_identical(tmp_path):
+    cfg = RefineConfig(enabled=True, samples_per_cell=2)
+    slow = fake.FakeConfig(sim=fake.FakeSimConfig(batch_size=64, sleep=0.02))
+    clean = tmp_path / "clean.zarr"
+    refined(clean, cfg=cfg, sim_cfg=slow)
+    expected = _array_bytes(clean)
+    rng = random.Random(1)
+    for run in range(2):
+        store = tmp_path / f"killed{run}.zarr"
+        proc = subprocess.Popen(_refine_script(store, sleep=0.02), stdout=subprocess.PIPE)
+        assert proc.stdout.readline() == b"ready\n"
+        level = store / multiscale.REFINE_GROUP / multiscale.level_name(1 + run)
+        deadline = time.monotonic() + 180
+        while not level.exists() and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.005)
+        time.sleep(rng.uniform(0.0, 0.3))
+        assert proc.poll() is None, "the refinement finished before the kill; raise the sleep"
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        partial = multiscale.open_multiscale(store)
+        assert partial.complete < 1.0
+        refined(store, cfg=cfg, sim_cfg=dataclasses.replace(slow, sim=fake.FakeSimConfig(50, 0.02)))
+        assert _array_bytes(store) == expected
+        assert not list(store.rglob("*.partial")) and not list(store.rglob("*.creating"))
