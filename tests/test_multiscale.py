@@ -2,6 +2,7 @@
 
 import math
 
+import jax
 import jax.numpy as jp
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from taskpose_mjx.core.multiscale import (
     RefineSpec,
     level_factors,
 )
+from taskpose_mjx.core.rotation_set import success_probability_rotation_set
 from taskpose_mjx.core.success_probability import success_probability
 
 
@@ -140,3 +142,68 @@ def test_without_refined_blocks_it_equals_the_dense_scorer():
         dense = success_probability(level0, grid, np.eye(4), samples, p_thres=p_thres)
         multi = success_probability(acc, grid, np.eye(4), samples, p_thres=p_thres)
         np.testing.assert_allclose(float(multi), float(dense), atol=1e-6)
+
+
+@pytest.mark.parametrize("p_thres", [0.0, 1e-4])
+def test_factored_scorer_on_a_multiscale_map_equals_the_product_distribution(p_thres):
+    from taskpose_mjx.core.distributions import from_rotation_set
+
+    grid = small_grid()
+    rng = np.random.default_rng(5)
+    level0 = rng.uniform(size=grid.shape).astype(np.float32)
+    (f,) = level_factors(grid, RefineSpec(levels=1, factor=2))
+    parents = rng.choice(grid.size, size=40, replace=False)
+    table = np.full(grid.size, -1, np.int32)
+    table[parents] = np.arange(40)
+    children = rng.uniform(size=40 * math.prod(f)).astype(np.float32)
+    acc = MultiscaleAcceptance(
+        grid, (f,), jp.asarray(level0), (jp.asarray(table),), (jp.asarray(children),)
+    )
+    estimate = random_poses(rng, np.array([[0.004, -0.003, 0.0, 0.0, 0.05, 0.3]]))[0]
+    rot_err = rng.uniform(-1, 1, size=(60, 6)) * [0, 0, 0, 0, 0.6, np.pi]
+    rotations = (estimate[:3, :3] @ random_poses(rng, rot_err)[:, :3, :3]).astype(np.float32)
+    translations = estimate[:3, 3] + rng.uniform(-0.025, 0.025, size=(30, 3)) * [1, 1, 0]
+    probs = rng.uniform(0.1, 1.0, size=(30, 60))
+    weights = rng.uniform(0.1, 1.0, size=30)
+    factored = success_probability_rotation_set(
+        acc, grid, estimate, rotations, probs, translations, weights, p_thres
+    )
+    samples, w = from_rotation_set(rotations, probs, translations, weights)
+    dense = success_probability(acc, grid, estimate, samples, w, p_thres=p_thres)
+    np.testing.assert_allclose(float(factored), float(dense), atol=2e-5)
+    assert 0.05 < float(dense) < 0.95
+
+
+def test_bad_multiscale_inputs_are_refused_naming_the_argument():
+    grid = small_grid()
+    (f,) = level_factors(grid, RefineSpec(levels=1))
+    table = jp.full(grid.size, -1, jp.int32)
+    acc = MultiscaleAcceptance(grid, (f,), jp.zeros(grid.shape), (table,), (jp.zeros(0),))
+    other = ErrorGrid((0.02, 0.02, 0.0), 0.01, (0.0, 0.0, math.pi), math.pi / 6)
+    with pytest.raises(ValueError, match="multiscale map on the grid"):
+        success_probability(acc, other, np.eye(4), np.eye(4)[None])
+    with pytest.raises(ValueError, match="samples"):
+        success_probability(acc, grid, np.eye(4), np.eye(4))
+    bad = MultiscaleAcceptance(grid, (f,), jp.zeros(grid.shape), (table,), (jp.full(16, 2.0),))
+    with pytest.raises(ValueError, match="acceptance values"):
+        success_probability(bad, grid, np.eye(4), np.eye(4)[None])
+    with pytest.raises(ValueError, match="weights"):
+        success_probability(acc, grid, np.eye(4), np.eye(4)[None], -np.ones(1))
+
+
+def test_jit_and_vmap_over_estimates():
+    grid = small_grid()
+    rng = np.random.default_rng(1)
+    (f,) = level_factors(grid, RefineSpec(levels=1))
+    table = np.full(grid.size, -1, np.int32)
+    table[7] = 0
+    acc = MultiscaleAcceptance(
+        grid, (f,), jp.asarray(rng.uniform(size=grid.shape)), (jp.asarray(table),),
+        (jp.asarray(rng.uniform(size=math.prod(f))),),
+    )  # fmt: skip
+    errors = rng.uniform(-1, 1, size=(300, 6)) * np.array([0.03, 0.03, 0.0, 0, 0.7, np.pi])
+    samples = random_poses(rng, errors)
+    estimates = random_poses(rng, rng.normal(0, 0.01, size=(4, 6)))
+    batched = jax.jit(jax.vmap(lambda e: success_probability(acc, grid, e, samples)))(estimates)
+    looped = [float(success_probability(acc, grid, e, samples)) for e in estimates]
+    np.testing.assert_allclose(np.asarray(batched), looped, atol=1e-6)

@@ -584,3 +584,78 @@ def open_multiscale(path) -> MultiscaleMap:
     while depth < len(factors) and level_name(depth + 1) in group:
         depth += 1
     return MultiscaleMap(root, attrs, tuple(factors[:depth]))
+
+
+def success_probability_rotation_set_multiscale(
+    acceptance: MultiscaleAcceptance,
+    grid: ErrorGrid,
+    estimate: ArrayLike,
+    rotations: ArrayLike,
+    rotation_probs: ArrayLike,
+    translations: ArrayLike,
+    translation_weights: ArrayLike | None = None,
+    p_thres: float | ArrayLike = 0.0,
+) -> jax.Array:
+    """The factored scorer against a multiscale map (`success_probability_rotation_set` calls it).
+
+    The pose arithmetic stays O(T + R): each rotation's Euler error and each translation's error
+    are computed once; only the lookup of the finest cell runs over the T x R pairs, row by row.
+
+    Raises:
+      ValueError: as `success_probability_rotation_set`, and when `grid` is not the map's level 0.
+    """
+    from taskpose_mjx.core import rotation_set
+
+    check_multiscale(acceptance, grid)
+    args = (estimate, rotations, rotation_probs, translations, translation_weights)
+    rotation_set._check_shapes(grid, acceptance.level0, *args)
+    if not any(isinstance(a, jax.core.Tracer) for a in (*args, p_thres)):
+        rotation_set._check_values(acceptance.level0, *args, p_thres)
+        for values in acceptance.values:
+            if np.size(values):
+                rotation_set.check_acceptance(values)
+    cut = isinstance(p_thres, jax.core.Tracer) or float(np.asarray(p_thres)) > 0.0
+    return _factored_kernel(acceptance, *args, p_thres, cut)
+
+
+@functools.partial(jax.jit, static_argnames=("cut",))
+def _factored_kernel(acceptance, estimate, rotations, probs, translations, t_weights, p_thres, cut):
+    from taskpose_mjx.core.rotation_set import ROW_BATCH
+
+    estimate, probs = jp.asarray(estimate), jp.asarray(probs)
+    arrays = [rotations, probs, translations] + ([] if t_weights is None else [t_weights])
+    dtype = jp.promote_types(jp.result_type(*arrays), float)
+    ra, ta = estimate[:3, :3], estimate[:3, 3]
+    r_err = se3.relative_euler(ra, rotations).astype(dtype)  # (R, 3), once per rotation
+    d = jp.asarray(translations) - ta
+    t_err = jp.stack([sum(ra[k, i] * d[:, k] for k in range(3)) for i in range(3)], axis=-1)
+    n_t, n_r = t_err.shape[0], r_err.shape[0]
+    w = jp.ones((n_t,), dtype) if t_weights is None else jp.asarray(t_weights, dtype)
+    probs = jp.broadcast_to(probs.astype(dtype), (n_t, n_r))
+    scale = (w / jp.sum(w)) / jp.sum(probs, axis=-1)  # (T,): each row's weight over its sum
+    batch = max(1, min(n_t, ROW_BATCH // n_r))
+
+    def row(args):
+        t, p_row, s = args
+        errors = jp.concatenate([jp.broadcast_to(t, (n_r, 3)), r_err], axis=-1)
+        value, leaf, inside = acceptance.lookup(errors)
+        return value.astype(dtype), leaf, jp.where(inside, s * p_row, 0.0)
+
+    if not cut:
+
+        def row_sum(args):
+            value, _, mass = row(args)
+            return jp.sum(mass * value)
+
+        return jp.sum(jax.lax.map(row_sum, (t_err, probs, scale), batch_size=batch))
+    n = acceptance.leaves
+
+    def add_row(hist, args):
+        _, leaf, mass = row(args)
+        return hist + jax.ops.segment_sum(mass, leaf, num_segments=n), None
+
+    hist, _ = jax.lax.scan(add_row, jp.zeros(n, dtype), (t_err, probs, scale))
+    table = jp.concatenate(
+        [v.reshape(-1).astype(dtype) for v in (acceptance.level0, *acceptance.values)]
+    )
+    return jp.sum(jp.where(hist > p_thres, hist * table, 0.0))

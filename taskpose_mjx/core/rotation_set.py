@@ -28,7 +28,7 @@ import jax.numpy as jp
 import numpy as np
 from jax.typing import ArrayLike
 
-from taskpose_mjx.core import se3
+from taskpose_mjx.core import multiscale, se3
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.core.success_probability import (
     check_acceptance,
@@ -61,8 +61,11 @@ def success_probability_rotation_set(
     checked.
 
     Args:
-      acceptance: array of `grid.shape`, bool or float in [0, 1]: `1_acc(ε_n)` (or a success rate).
-      grid: the error grid the acceptance map was simulated on.
+      acceptance: array of `grid.shape`, bool or float in [0, 1]: `1_acc(ε_n)` (or a success rate);
+        or a `multiscale.MultiscaleAcceptance` on `grid`, where each hypothesis takes the finest
+        level covering it (the lookup then runs over the T x R pairs; the pose arithmetic stays
+        O(T + R)).
+      grid: the error grid the acceptance map was simulated on (a multiscale map's level 0).
       estimate: (4, 4) pose estimate `X̂` (camera -> object).
       rotations: (R, 3, 3) rotation matrices of the set (e.g. a tracker's codebook).
       rotation_probs: (R,) probabilities shared by all translations, or (T, R), one row per
@@ -82,6 +85,11 @@ def success_probability_rotation_set(
     """
     if not isinstance(grid, ErrorGrid):
         raise ValueError(f"grid must be an ErrorGrid, got {type(grid).__name__}")
+    if isinstance(acceptance, multiscale.MultiscaleAcceptance):
+        return multiscale.success_probability_rotation_set_multiscale(
+            acceptance, grid, estimate, rotations, rotation_probs, translations,
+            translation_weights, p_thres,
+        )  # fmt: skip
     args = (acceptance, estimate, rotations, rotation_probs, translations, translation_weights)
     _check_shapes(grid, *args)
     if not any(isinstance(a, jax.core.Tracer) for a in (*args, p_thres)):
