@@ -30,6 +30,7 @@ refine:
   r_target: 0.0
   samples_per_cell: 1
   seed: 0
+  axes: [tx, ty, tz, rx, ry, rz]  # the axes that may be subdivided
 
 sim:
   # Robustness mode: simulate each cell under n physics draws (the nominal one first), writing

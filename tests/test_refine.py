@@ -236,3 +236,12 @@ def test_sigkill_during_refinement_then_resume_is_byte_identical(tmp_path):
         refined(store, cfg=cfg, sim_cfg=dataclasses.replace(slow, sim=fake.FakeSimConfig(50, 0.02)))
         assert _array_bytes(store) == expected
         assert not list(store.rglob("*.partial")) and not list(store.rglob("*.creating"))
+
+
+def test_axes_limit_which_axes_are_subdivided(tmp_path):
+    cfg = RefineConfig(enabled=True, levels=1, axes=("tx", "rz"))
+    refined(tmp_path / "m.zarr", cfg=cfg)
+    amap = multiscale.open_multiscale(tmp_path / "m.zarr")
+    assert amap.factors == ((2, 1, 1, 1, 1, 2),)
+    with pytest.raises(ValueError, match="refine.axes"):
+        RefineConfig(axes=("tx", "yaw"))

@@ -36,6 +36,15 @@ sim:  # physics options not named here keep the grasp task's defaults (scene.Sim
   backend: native
   batch_size: 512
   workers: 0  # one per CPU core
+refine:  # refine.enabled=true: adaptive maps with `grid` as level 0 (taskpose_mjx.sim.refine)
+  enabled: false
+  levels: 2
+  factor: 2
+  t_target: 0.0
+  r_target: 0.0
+  samples_per_cell: 1
+  seed: 0
+  axes: [tx, ty, tz, rx, ry, rz]
 maps_dir: maps/grasp_cpu
 results_dir: results
 progress: true

@@ -110,14 +110,20 @@ class RefineSpec:
       t_target: translation step (m) at or below which an axis is no longer subdivided; 0 leaves
         only `levels` to decide.
       r_target: the same for rotations (rad).
+      axes: the axes that may be subdivided (by name); the others keep their level-0 step.
     """
 
     levels: int = 2
     factor: int = 2
     t_target: float = 0.0
     r_target: float = 0.0
+    axes: tuple[str, ...] = AXIS_NAMES
 
     def __post_init__(self):
+        object.__setattr__(self, "axes", tuple(self.axes))
+        unknown = [a for a in self.axes if a not in AXIS_NAMES]
+        if unknown or not self.axes:
+            raise ValueError(f"refine.axes must be some of {list(AXIS_NAMES)}, got {self.axes!r}")
         if not (isinstance(self.levels, int) and self.levels >= 0):
             raise ValueError(f"refine.levels must be a non-negative integer, got {self.levels!r}")
         if not (isinstance(self.factor, int) and self.factor >= 2):
@@ -140,8 +146,8 @@ def level_factors(grid: ErrorGrid, spec: RefineSpec) -> list[tuple[int, ...]]:
     out = []
     for _ in range(spec.levels):
         factors = tuple(
-            spec.factor if k > 1 and step > target * (1 + 1e-9) else 1
-            for k, step, target in zip(grid.shape, steps, targets, strict=True)
+            spec.factor if k > 1 and name in spec.axes and step > target * (1 + 1e-9) else 1
+            for name, k, step, target in zip(AXIS_NAMES, grid.shape, steps, targets, strict=True)
         )
         if factors == (1,) * 6:
             break

@@ -31,7 +31,6 @@ import time
 import uuid
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import jax
 import jax.numpy as jp
@@ -40,7 +39,7 @@ import zarr
 from tqdm import tqdm
 
 from taskpose_mjx.core import acceptance_map, multiscale, store_config
-from taskpose_mjx.core.grid import RY_LIMIT, ErrorGrid
+from taskpose_mjx.core.grid import AXIS_NAMES, RY_LIMIT, ErrorGrid
 from taskpose_mjx.core.multiscale import Lattice, RefineSpec
 from taskpose_mjx.outcomes import SUCCEEDED
 from taskpose_mjx.sim import sweep
@@ -64,6 +63,7 @@ class RefineConfig:
       r_target: rotation step (rad) at which an axis stops being subdivided (0: `levels` only).
       samples_per_cell: errors simulated inside each cell (1: its centre).
       seed: seed of the sub-cell draws.
+      axes: the axes that may be subdivided (by name); the others keep their level-0 step.
     """
 
     enabled: bool = False
@@ -73,9 +73,11 @@ class RefineConfig:
     r_target: float = 0.0
     samples_per_cell: int = 1
     seed: int = 0
+    axes: tuple[str, ...] = AXIS_NAMES
 
     def __post_init__(self):
-        RefineSpec(self.levels, self.factor, self.t_target, self.r_target)  # validates them
+        object.__setattr__(self, "axes", tuple(self.axes))
+        self.spec  # noqa: B018  (validates levels, factor, targets and axes)
         if not (isinstance(self.samples_per_cell, int) and self.samples_per_cell >= 1):
             raise ValueError(
                 f"refine.samples_per_cell must be a positive integer, got {self.samples_per_cell!r}"
@@ -86,7 +88,7 @@ class RefineConfig:
     @property
     def spec(self) -> RefineSpec:
         """The lattices' part of the config."""
-        return RefineSpec(self.levels, self.factor, self.t_target, self.r_target)
+        return RefineSpec(self.levels, self.factor, self.t_target, self.r_target, self.axes)
 
     def subcell(self, lattice: Lattice, level: int) -> "SubcellDraws | None":
         """The sub-cell draws of one level, or None with one sample (the centre) per cell."""
@@ -167,6 +169,7 @@ class LevelSummary:
       simulations: single rollouts behind the level's cells.
       computed_now: cells this run simulated.
       uncertain: cells of this level found uncertain (the next level's blocks).
+      complete: fraction of the level's cells computed.
     """
 
     level: int
@@ -176,6 +179,7 @@ class LevelSummary:
     simulations: int
     computed_now: int
     uncertain: int
+    complete: float
 
 
 @dataclasses.dataclass(frozen=True)
@@ -249,6 +253,8 @@ def check_refinable(path: str | os.PathLike, root_config: dict, refine: RefineCo
 def _settings(refine: RefineConfig) -> dict:
     settings = dataclasses.asdict(refine)
     del settings["enabled"]
+    if tuple(settings["axes"]) == AXIS_NAMES:
+        del settings["axes"]  # every axis: hashed as before the option existed
     return settings
 
 
@@ -358,6 +364,7 @@ def run_refine(
     *,
     randomize: sweep.RandomizeConfig | None = None,
     progress: bool = True,
+    stop_after_s: float | None = None,
 ) -> RefineSummary:
     """The coarse map, then each level's uncertain cells, into one multiscale store.
 
@@ -368,6 +375,8 @@ def run_refine(
       refine: levels, factor, target steps and sub-cell samples.
       randomize: the physics draws the simulators were built from (robustness mode).
       progress: whether to show a bar per level (its cells done, the cells left at it).
+      stop_after_s: stop starting chunks of refined levels after this many seconds (the map is
+        then resumable; the summary's `complete` says how far each level got).
 
     Returns:
       The summary, also stored as the `refine` group's `summary` attribute.
@@ -395,17 +404,20 @@ def run_refine(
     _open_refine(path, grid, root_hash, refine)
     draws = len(sims) * refine.samples_per_cell
     computed = [0] * len(lattices)
+    deadline = None if stop_after_s is None else start + stop_after_s
     for level in range(1, len(lattices)):
         amap = multiscale.open_multiscale(path)
+        if level > 1 and amap.done_cells(level - 1).mean() < 1.0:
+            break  # stopped by the deadline: the next level's blocks are not known yet
         if amap.depth < level:  # the level's blocks are not chosen yet
             parents = uncertain_cells(amap, level - 1)
             _write_level(path, level, parents, factors[level - 1], draws > 1)
             amap = multiscale.open_multiscale(path)
         computed[level] = _simulate_level(
-            amap, level, sims, refine.subcell(lattices[level], level), draws, progress
+            amap, level, sims, refine.subcell(lattices[level], level), draws, progress, deadline
         )
     amap = multiscale.open_multiscale(path)
-    summary = _summary(amap, computed, draws, time.perf_counter() - start)
+    summary = _summary(amap, computed, draws, time.perf_counter() - start, lattices[-1])
     if any(computed):
         group = acceptance_map._open_group(path, writable=True)
         group[multiscale.REFINE_GROUP].attrs.update(summary=dataclasses.asdict(summary))
@@ -413,28 +425,29 @@ def run_refine(
     return summary
 
 
-def _summary(amap, computed, draws, wall) -> RefineSummary:
+def _summary(amap, computed, draws, wall, finest: Lattice) -> RefineSummary:
     levels = []
     for level in range(amap.depth + 1):
         cells = len(amap.codes(level))
-        reachable = int(
-            (~multiscale.unreachable(amap.lattices[level], amap.cell_index(level))).sum()
-        )
-        uncertain = (
-            int(amap.blocks(level + 1)) if level < amap.depth else len(uncertain_cells(amap, level))
-        )
+        done = amap.done_cells(level)
+        reachable = ~multiscale.unreachable(amap.lattices[level], amap.cell_index(level))
+        if level < amap.depth:
+            uncertain = amap.blocks(level + 1)
+        else:
+            uncertain = len(uncertain_cells(amap, level)) if done.all() else 0
         levels.append(
             LevelSummary(
                 level=level,
                 blocks=1 if level == 0 else amap.blocks(level),
                 cells=cells,
-                simulated=reachable,
-                simulations=reachable * draws,
+                simulated=int(reachable.sum()),
+                simulations=int((reachable & done).sum()) * draws,
                 computed_now=computed[level] if level < len(computed) else 0,
-                uncertain=uncertain,
+                uncertain=int(uncertain),
+                complete=float(done.mean()) if cells else 1.0,
             )
         )
-    uniform = _reachable_cells(amap.lattices[-1]) * draws
+    uniform = _reachable_cells(finest) * draws
     return RefineSummary(levels, sum(s.simulations for s in levels), uniform, wall)
 
 
@@ -446,7 +459,7 @@ def _reachable_cells(lattice: Lattice) -> int:
     return reachable * (lattice.size // lattice.shape[_RY])
 
 
-def _simulate_level(amap, level, sims, subcell, draws, progress) -> int:
+def _simulate_level(amap, level, sims, subcell, draws, progress, deadline=None) -> int:
     """Simulates the chunks of blocks of `level` that are not flagged done; returns cells done."""
     name = f"{multiscale.REFINE_GROUP}/{multiscale.level_name(level)}"
     group = acceptance_map._open_group(amap.path, writable=True)[name]
@@ -520,6 +533,8 @@ def _simulate_level(amap, level, sims, subcell, draws, progress) -> int:
     in_flight = []
     try:
         for chunk in todo:
+            if deadline is not None and time.perf_counter() > deadline:
+                break
             in_flight.append(dispatch(chunk))
             if len(in_flight) > 1:
                 collect(*in_flight.pop(0))
@@ -528,11 +543,3 @@ def _simulate_level(amap, level, sims, subcell, draws, progress) -> int:
     finally:
         bar.close()
     return computed
-
-
-def outcome_summary(amap: multiscale.MultiscaleMap) -> dict[str, Any]:
-    """Counts of each code at each level (for reports)."""
-    return {
-        f"level_{level}": np.bincount(amap.codes(level), minlength=5).tolist()
-        for level in range(amap.depth + 1)
-    }

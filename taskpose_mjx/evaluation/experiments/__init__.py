@@ -21,10 +21,12 @@ import numpy as np
 
 from taskpose_mjx.core.acceptance_map import open_acceptance
 from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.core.multiscale import open_multiscale
 from taskpose_mjx.evaluation import policies
 from taskpose_mjx.evaluation.reports import Results, TrialRecord, tally
 from taskpose_mjx.evaluation.trials import Trial
 from taskpose_mjx.sim import boundary
+from taskpose_mjx.sim.refine import run_refine
 from taskpose_mjx.sim.sweep import run_sweep
 
 # An object's trials: (index, trial, the trial's entropy).
@@ -133,10 +135,18 @@ def run_objects(
         try:
             t0 = time.perf_counter()
             store = Path(config.maps_dir) / f"{name}.zarr"
-            sweeps[name] = run_sweep(store, config.grid, simulator, progress=config.progress).line()
+            adaptive = getattr(config, "refine", None)
+            if adaptive is not None and adaptive.enabled:
+                summary = run_refine(
+                    store, config.grid, simulator, adaptive, progress=config.progress
+                )
+                acceptance = open_multiscale(store).acceptance(config.policy.count_unstable)
+            else:
+                summary = run_sweep(store, config.grid, simulator, progress=config.progress)
+                acceptance = open_acceptance(store).acceptance(config.policy.count_unstable)
+            sweeps[name] = summary.line()
             timings[f"sweep/{name}"] = time.perf_counter() - t0
             t0 = time.perf_counter()
-            acceptance = open_acceptance(store).acceptance(config.policy.count_unstable)
             decided = []
             for k, trial, entropy in plan(name):
                 decided += decide(trial, methods, acceptance, config.grid, entropy, k)

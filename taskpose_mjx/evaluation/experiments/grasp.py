@@ -30,6 +30,7 @@ from taskpose_mjx.evaluation.policies import METHODS
 from taskpose_mjx.evaluation.reports import Results
 from taskpose_mjx.outcomes import SUCCEEDED
 from taskpose_mjx.sim import objects
+from taskpose_mjx.sim.refine import RefineConfig
 from taskpose_mjx.sim.scenes.grasp import SimConfig
 from taskpose_mjx.sim.tasks import grasp
 
@@ -55,6 +56,8 @@ class ExperimentConfig:
         ±1 cm at 1 cm, rx and ry ±10° at 10°, rz periodic at 10°, shape (5, 5, 3, 3, 3, 36). The
         grasps tolerate about ±5° of ry, so rotation steps coarser than 10° misjudge them.
       sim: how the grasp is simulated (sweep and trial executions alike).
+      refine: when enabled, each map is an adaptive one (`sim/refine.py`): `grid` is its level 0
+        and Ours scores against the finest level covering each sample.
       maps_dir: maps are cached at `maps_dir/<object>.zarr` (resumed when there).
       results_dir: where the tables and plots go; nothing is written when empty.
       progress: show the sweeps' progress bars.
@@ -67,6 +70,7 @@ class ExperimentConfig:
     policy: policies.PolicyConfig = policies.PolicyConfig()
     grid: ErrorGrid = ErrorGrid((0.02, 0.02, 0.01), 0.01, (_R10, _R10, math.pi), _R10)
     sim: SimConfig = SimConfig(backend="native", batch_size=512)
+    refine: RefineConfig = RefineConfig()
     maps_dir: str = "maps/grasp_cpu"
     results_dir: str = "results"
     progress: bool = True
