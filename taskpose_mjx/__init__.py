@@ -13,6 +13,7 @@ _PUBLIC = {
     "AcceptanceMap": "taskpose_mjx.core.acceptance_map",
     "ErrorGrid": "taskpose_mjx.core.grid",
     "open_acceptance": "taskpose_mjx.core.acceptance_map",
+    "open_multiscale": "taskpose_mjx.core.multiscale",
     "success_probability": "taskpose_mjx.core.success_probability",
     "success_probability_rotation_set": "taskpose_mjx.core.rotation_set",
 }
@@ -20,6 +21,7 @@ __all__ = [
     "AcceptanceMap",
     "ErrorGrid",
     "open_acceptance",
+    "open_multiscale",
     "success_probability",
     "success_probability_rotation_set",
 ]
@@ -27,6 +29,7 @@ __all__ = [
 if TYPE_CHECKING:
     from taskpose_mjx.core.acceptance_map import AcceptanceMap, open_acceptance
     from taskpose_mjx.core.grid import ErrorGrid
+    from taskpose_mjx.core.multiscale import open_multiscale
     from taskpose_mjx.core.rotation_set import success_probability_rotation_set
     from taskpose_mjx.core.success_probability import success_probability
 

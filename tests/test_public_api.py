@@ -11,6 +11,7 @@ def test_all_names_import():
         "AcceptanceMap",
         "ErrorGrid",
         "open_acceptance",
+        "open_multiscale",
         "success_probability",
         "success_probability_rotation_set",
     ]
