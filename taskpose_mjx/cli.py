@@ -148,7 +148,7 @@ def sweep_job(d: Mapping, task_name: str) -> SweepJob:
         raise ConfigError(str(e)) from None
     progress = bool(d.get("progress", True))
     try:
-        refine = RefineConfig(**d["refine"])
+        refine = RefineConfig(**d.get("refine", {}))
     except (TypeError, ValueError) as e:
         raise ConfigError(f"refine: {e}") from None
     store = Path(d["store"])

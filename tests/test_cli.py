@@ -87,6 +87,8 @@ def test_sim_randomize_gives_nominal_then_drawn_configs():
         ("grid.t_limits=[0.025,0.02,0.0]", "not a multiple of the step"),
         ("+task.lift_hieght=0.2", "lift_hieght"),
         ("sim.randomize.spread=1.5", "spread must lie in [0, 1)"),
+        ("refine.factor=1", "refine.factor must be an integer >= 2"),
+        ("refine.samples_per_cell=0", "samples_per_cell must be a positive integer"),
     ],
 )
 def test_bad_sweep_config_exits_with_one_line_before_simulating(tmp_path, override, message):

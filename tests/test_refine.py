@@ -245,3 +245,25 @@ def test_axes_limit_which_axes_are_subdivided(tmp_path):
     assert amap.factors == ((2, 1, 1, 1, 1, 2),)
     with pytest.raises(ValueError, match="refine.axes"):
         RefineConfig(axes=("tx", "yaw"))
+
+
+@pytest.mark.slow  # a native pool: about a minute on a loaded 2-core machine
+def test_refine_from_the_command_line_prints_levels_and_resumes(tmp_path):
+    args = [
+        "sim=native", "progress=false", "grid.t_limits=[0,0,0]", f"grid.r_limits=[0,0,{np.pi}]",
+        f"grid.r_step={np.pi / 6}", "refine=true", "refine.levels=1", "store=m.zarr",
+    ]  # fmt: skip
+    code = "import sys; from taskpose_mjx.cli import sweep_main; sweep_main()"
+
+    def sweep():
+        command = [sys.executable, "-c", code, *args]
+        return subprocess.run(command, cwd=tmp_path, capture_output=True, text=True)
+
+    proc = sweep()
+    assert proc.returncode == 0, proc.stderr
+    assert "level 0: 12 cells, level 1:" in proc.stdout
+    amap = multiscale.open_multiscale(tmp_path / "m.zarr")
+    assert amap.depth == 1 and amap.factors == ((1, 1, 1, 1, 1, 2),) and amap.complete == 1.0
+    before = _array_bytes(tmp_path / "m.zarr")
+    again = sweep()
+    assert again.returncode == 0 and _array_bytes(tmp_path / "m.zarr") == before
