@@ -290,16 +290,21 @@ def _open_refine(path: Path, grid: ErrorGrid, root_hash: str, refine: RefineConf
     return group
 
 
-def uncertain_cells(amap: multiscale.MultiscaleMap, level: int) -> np.ndarray:
+def uncertain_cells(
+    amap: multiscale.MultiscaleMap, level: int, factors: Sequence[int] | None = None
+) -> np.ndarray:
     """Keys of the cells of `level` whose outcome is uncertain (sorted).
 
     A cell is uncertain when its success rate is strictly between 0 and 1, or a face neighbour
-    on its level's lattice (wrapping on periodic axes, none beyond a non-periodic edge) has
-    another code; the neighbour's code is that of the finest stored cell covering its centre.
+    on its level's lattice (wrapping on periodic axes, none beyond a non-periodic edge) along an
+    axis the next level subdivides has another code; the neighbour's code is that of the finest
+    stored cell covering its centre. A disagreement along an axis that is not subdivided is not
+    one that children could resolve.
 
     Args:
       amap: the map, complete up to `level`.
       level: the level whose cells are examined.
+      factors: the next level's children per axis; None counts every axis with several values.
 
     Returns:
       int64 keys of the level's cells.
@@ -313,7 +318,7 @@ def uncertain_cells(amap: multiscale.MultiscaleMap, level: int) -> np.ndarray:
         uncertain |= (rates > 0) & (rates < 1)
     for axis in range(6):
         k = lattice.shape[axis]
-        if k == 1:
+        if k == 1 or (factors is not None and factors[axis] == 1):
             continue
         for step in (-1, 1):
             other = index.copy()
@@ -410,7 +415,7 @@ def run_refine(
         if level > 1 and amap.done_cells(level - 1).mean() < 1.0:
             break  # stopped by the deadline: the next level's blocks are not known yet
         if amap.depth < level:  # the level's blocks are not chosen yet
-            parents = uncertain_cells(amap, level - 1)
+            parents = uncertain_cells(amap, level - 1, factors[level - 1])
             _write_level(path, level, parents, factors[level - 1], draws > 1)
             amap = multiscale.open_multiscale(path)
         computed[level] = _simulate_level(
