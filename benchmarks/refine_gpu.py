@@ -3,7 +3,8 @@
 For each object: the default grasp grid (7, 7, 7, 9, 9, 24) = 666,792 cells is level 0; two levels
 at factor 2 bring it to 2.5 mm and 3.75° (a uniform grid at that step would have 4,096 times as many
 cells, 2.7 G). The refinement runs with MJX (`impl=auto`: warp on an NVIDIA GPU) into a store under
-`--store-dir` (resumed when there, so a second call continues a run the budget stopped), within
+`--store-dir` (default `maps/refine_gpu`, ignored by git; resumed when there, so a second call
+on the same machine continues a run the budget stopped), within
 `--budget-s` seconds of refined levels per object. Written to `--out` (JSON): per level its cells,
 blocks, simulations, completeness, wall time and rate, and the uniform fine grid's estimated cost
 at the level-0 sweep's measured rate.
@@ -11,7 +12,7 @@ at the level-0 sweep's measured rate.
     XLA_PYTHON_CLIENT_PREALLOCATE=false python benchmarks/refine_gpu.py --objects cracker_box \
         --batch-size 32768 --budget-s 420 --out $OUT/refine_gpu.json
 
-`--tiny` runs a small grid at batch 64 (the CPU check of the script itself).
+`--tiny --backend native --batch-size 64` runs a small grid natively (the CPU check of the script).
 """
 
 import argparse
@@ -60,7 +61,7 @@ def run_object(name: str, grid: ErrorGrid, args) -> dict:
         summary = refine.run_refine(store, grid, sim, rcfg, stop_after_s=args.budget_s)
         wall = time.perf_counter() - t2
         steps = sim.steps_per_cell
-        impl = sim.config.sim.impl
+        impl = sim.config.sim.impl if args.backend == "mjx" else "native"
     finally:
         sim.close()
     level0 = open_acceptance(store).attrs.get("summary", {})
@@ -96,8 +97,9 @@ def main() -> None:
     p.add_argument("--levels", type=int, default=2)
     p.add_argument("--batch-size", type=int, default=32768)
     p.add_argument("--impl", default="auto")
+    p.add_argument("--backend", default="mjx", help="mjx, or native for a CPU check")
     p.add_argument("--budget-s", type=float, default=420.0)
-    p.add_argument("--store-dir", default="/tmp/taskpose_refine_gpu")
+    p.add_argument("--store-dir", default="maps/refine_gpu")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--tiny", action="store_true")
     args = p.parse_args()

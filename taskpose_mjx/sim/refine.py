@@ -200,7 +200,11 @@ class RefineSummary:
 
     def line(self) -> str:
         """The one-line summary printed at the end of a refinement sweep."""
-        per_level = ", ".join(f"level {s.level}: {s.cells} cells" for s in self.levels)
+        per_level = ", ".join(
+            f"level {s.level}: {s.cells} cells"
+            + ("" if s.complete == 1.0 else f" ({100 * s.complete:.0f} % computed)")
+            for s in self.levels
+        )
         return (
             f"{per_level}; {self.simulations} simulations against {self.uniform_simulations} "
             f"for the uniform finest grid ({self.uniform_simulations / max(self.simulations, 1):.1f}"
@@ -396,7 +400,7 @@ def run_refine(
     sims = list(simulator) if isinstance(simulator, Sequence) else [simulator]
     lattices = multiscale.level_lattices(grid, refine.spec)
     factors = multiscale.level_factors(grid, refine.spec)
-    sweep.run_sweep(
+    level0 = sweep.run_sweep(
         path,
         grid,
         sims if len(sims) > 1 else sims[0],
@@ -408,7 +412,7 @@ def run_refine(
     root_hash = acceptance_map.open_acceptance(path).attrs["config_hash"]
     _open_refine(path, grid, root_hash, refine)
     draws = len(sims) * refine.samples_per_cell
-    computed = [0] * len(lattices)
+    computed = [level0.computed] + [0] * (len(lattices) - 1)
     deadline = None if stop_after_s is None else start + stop_after_s
     for level in range(1, len(lattices)):
         amap = multiscale.open_multiscale(path)
