@@ -370,7 +370,10 @@ def load_rotation_set(path: str | Path) -> tuple[np.ndarray, ...]:
 
 
 def score_main(argv: list[str] | None = None) -> None:
-    """`taskpose-score STORE (DIST.npz | --example) [--p-thres X] [--no-unstable]`."""
+    """`taskpose-score STORE (DIST.npz | --example) [--p-thres X] [--no-unstable]`.
+
+    A refined store (`refine=true`) is scored at the finest level covering each sample.
+    """
     parser = argparse.ArgumentParser(
         prog="taskpose-score",
         description="Print P(success) of a pose distribution against an acceptance map.",
@@ -394,11 +397,14 @@ def score_main(argv: list[str] | None = None) -> None:
     if (args.dist is None) == (not args.example):
         parser.error("give either DIST.npz or --example")
     from taskpose_mjx.core.acceptance_map import open_acceptance
+    from taskpose_mjx.core.multiscale import open_multiscale
     from taskpose_mjx.core.rotation_set import success_probability_rotation_set
     from taskpose_mjx.core.success_probability import success_probability
 
     try:
-        amap = open_acceptance(args.store)
+        amap = open_multiscale(args.store)
+        if not amap.depth:  # a plain map: the dense array (and the scorer's fast paths)
+            amap = open_acceptance(args.store)
         path = example_distribution_path() if args.example else args.dist
         acceptance = amap.acceptance(count_unstable=not args.no_unstable)
         with np.load(path) as f:

@@ -1,0 +1,63 @@
+"""Ours's executions on the cracker box against the uniform and the adaptive map, from the trials.
+
+For every execution of Ours in either run: its true error (from `trials_grasp.csv`), its outcome,
+and whether the cell it falls in is accepted by the uniform map and by the adaptive one (the finest
+level covering it). Prints a markdown table and the count of failures whose cell the map accepts.
+
+    python results/adaptive/trace.py --uniform maps/grasp_cpu/cracker_box.zarr \
+        --adaptive maps/grasp_cpu_adaptive/cracker_box.zarr
+"""
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from taskpose_mjx.core import multiscale
+
+HERE = Path(__file__).parent
+
+
+def executions(run: str) -> dict[int, tuple[int, np.ndarray]]:
+    with open(HERE / run / "trials_grasp.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["method"] == "Ours" and r["true_error"]]
+    return {
+        int(r["trial"]): (int(r["code"]), np.array(r["true_error"].split(), float)) for r in rows
+    }
+
+
+def accepted(amap: multiscale.MultiscaleMap, errors: np.ndarray) -> np.ndarray:
+    value, _, inside = amap.acceptance().lookup(errors, np)
+    return np.asarray(value).astype(bool) & inside
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--uniform", type=Path, required=True)
+    p.add_argument("--adaptive", type=Path, required=True)
+    args = p.parse_args()
+    uniform, adaptive = (
+        multiscale.open_multiscale(args.uniform),
+        multiscale.open_multiscale(args.adaptive),
+    )
+    runs = {"uniform": executions("uniform"), "refined": executions("refined")}
+    print(
+        "| trial | map | view's true error (mm, deg) | code | uniform accepts | adaptive accepts |"
+    )
+    print("|---|---|---|---|---|---|")
+    for name in ("uniform", "refined"):
+        failed_accepted = 0
+        for trial, (code, e) in sorted(runs[name].items()):
+            if code in (2, 3):
+                continue
+            a_u = bool(accepted(uniform, e[None])[0])
+            a_a = bool(accepted(adaptive, e[None])[0])
+            failed_accepted += a_u if name == "uniform" else a_a
+            shown = ", ".join(f"{v:.1f}" for v in [*(1000 * e[:3]), *np.degrees(e[3:])])
+            print(f"| {trial} | {name} | {shown} | {code} | {a_u} | {a_a} |")
+        print(f"\n{name}: failed executions whose cell the map accepts: {failed_accepted}\n")
+
+
+if __name__ == "__main__":
+    main()
