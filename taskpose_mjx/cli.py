@@ -393,11 +393,16 @@ def score_main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--no-unstable", action="store_true", help="do not count unstable successes (code 3)"
     )
+    parser.add_argument(
+        "--soft",
+        action="store_true",
+        help="score each cell's success rate (sub-cell or physics draws) as a graded acceptance",
+    )
     args = parser.parse_args(argv)
     if (args.dist is None) == (not args.example):
         parser.error("give either DIST.npz or --example")
     from taskpose_mjx.core.acceptance_map import open_acceptance
-    from taskpose_mjx.core.multiscale import open_multiscale
+    from taskpose_mjx.core.multiscale import MultiscaleMap, open_multiscale
     from taskpose_mjx.core.rotation_set import success_probability_rotation_set
     from taskpose_mjx.core.success_probability import success_probability
 
@@ -406,7 +411,14 @@ def score_main(argv: list[str] | None = None) -> None:
         if not amap.depth:  # a plain map: the dense array (and the scorer's fast paths)
             amap = open_acceptance(args.store)
         path = example_distribution_path() if args.example else args.dist
-        acceptance = amap.acceptance(count_unstable=not args.no_unstable)
+        if args.soft and not amap.has_success_rate:
+            raise ValueError(f"{args.store} has no success_rate: --soft needs one")
+        if args.soft and isinstance(amap, MultiscaleMap):
+            acceptance = amap.acceptance(soft=True)
+        elif args.soft:
+            acceptance = np.asarray(amap.success_rate[...], np.float32)
+        else:
+            acceptance = amap.acceptance(count_unstable=not args.no_unstable)
         with np.load(path) as f:
             factored = "rotations" in f
         if factored:

@@ -465,6 +465,11 @@ class MultiscaleMap:
             return None
         return group["success_rate"][...].reshape(-1).astype(np.float64)
 
+    @property
+    def has_success_rate(self) -> bool:
+        """Whether the cells store success rates (sub-cell or physics draws)."""
+        return self.rates(0) is not None
+
     def done_cells(self, level: int) -> np.ndarray:
         """Bool (cells,): the cells of a level whose chunk is flagged done."""
         if level == 0:
