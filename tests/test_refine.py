@@ -267,3 +267,20 @@ def test_refine_from_the_command_line_prints_levels_and_resumes(tmp_path):
     before = _array_bytes(tmp_path / "m.zarr")
     again = sweep()
     assert again.returncode == 0 and _array_bytes(tmp_path / "m.zarr") == before
+
+
+def test_score_reads_a_refined_store_hard_and_soft(tmp_path, capsys):
+    from taskpose_mjx.cli import score_main
+    from taskpose_mjx.core.success_probability import success_probability
+
+    cfg = RefineConfig(enabled=True, levels=1, samples_per_cell=3)
+    refined(tmp_path / "m.zarr", cfg=cfg, sim_cfg=fake.FakeConfig(threshold=0.012))
+    rng = np.random.default_rng(2)
+    samples = np.tile(np.eye(4), (400, 1, 1))
+    samples[:, :2, 3] = rng.uniform(-0.02, 0.02, size=(400, 2))
+    np.savez(tmp_path / "d.npz", estimate=np.eye(4), samples=samples)
+    amap = multiscale.open_multiscale(tmp_path / "m.zarr")
+    for flags, acceptance in (([], amap.acceptance()), (["--soft"], amap.acceptance(soft=True))):
+        score_main([str(tmp_path / "m.zarr"), str(tmp_path / "d.npz"), *flags])
+        expected = float(success_probability(acceptance, amap.grid, np.eye(4), samples))
+        assert capsys.readouterr().out.strip() == f"P(success) = {expected:.4f}"
