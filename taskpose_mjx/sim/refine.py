@@ -536,8 +536,8 @@ def _simulate_level(amap, level, sims, subcell, draws, progress, deadline=None) 
             group["success_rate"][rows] = rate.reshape(-1, size).astype(np.float16)
         group["done"][chunk] = 1
         computed += hi - lo
-        bar.update(hi - lo)
-        bar.set_postfix_str(f"left {n_blocks * size - bar.n}", refresh=False)
+        bar.set_postfix_str(f"left {n_blocks * size - bar.n - (hi - lo)}", refresh=False)
+        bar.update(hi - lo)  # redraws the bar with the cells left at this level
 
     in_flight = []
     try:
