@@ -3,6 +3,7 @@
 #   taskpose-sweep grid=quickstart sim=native        # a small grid on CPU cores
 #   taskpose-sweep -m object=cracker_box,mug         # one store per object
 #   taskpose-sweep launcher=ray                       # one store, many workers (conf/launcher/)
+#   taskpose-sweep refine=true refine.levels=2 refine.samples_per_cell=4   # a multiscale map
 # Re-running the same command resumes; `store=PATH` picks another store.
 defaults:
   - task: grasp
@@ -21,6 +22,22 @@ progress: true
 # Seconds to wait for one batch's results (after its compilation) before the sweep stops with
 # an error naming the stalled batch; the chunks finished until then stay saved. null: no limit.
 collect_timeout_s: 600
+
+# Refinement (taskpose_mjx.sim.refine), off unless refine=true (short for refine.enabled=true): the
+# grid as level 0, then `levels` levels of only the uncertain cells (a neighbour with another code,
+# or a success rate strictly between 0 and 1), each split into `factor` children per axis until
+# the axis's step is at most its target (t_target in m, r_target in rad; 0: no target), into one
+# multiscale store. samples_per_cell: stratified, seeded errors simulated inside each cell (1: its
+# centre); above 1 it applies to a plain sweep too and stores each cell's success rate.
+refine:
+  enabled: false
+  levels: 2
+  factor: 2
+  t_target: 0.0
+  r_target: 0.0
+  samples_per_cell: 1
+  seed: 0
+  axes: [tx, ty, tz, rx, ry, rz]  # the axes that may be subdivided
 
 sim:
   # Robustness mode: simulate each cell under n physics draws (the nominal one first), writing

@@ -40,8 +40,10 @@ if TYPE_CHECKING:
 
 TASK_KEYS = ("task", "object", "gripper", "sim")
 GRID_KEYS = ("t_limits", "t_step", "r_limits", "r_step")
-SWEEP_KEYS = frozenset({*TASK_KEYS, "grid", "store", "progress", "collect_timeout_s", "launcher"})
-OPTIONAL_KEYS = frozenset({"progress", "collect_timeout_s", "launcher"})
+SWEEP_KEYS = frozenset(
+    {*TASK_KEYS, "grid", "store", "progress", "collect_timeout_s", "launcher", "refine"}
+)
+OPTIONAL_KEYS = frozenset({"progress", "collect_timeout_s", "launcher", "refine"})
 RENDER_KEYS = frozenset({*SWEEP_KEYS, "error", "out_dir", "width", "height"})
 LAUNCHERS = ("local", "ray")
 EXIT_BAD_CONFIG = 2
@@ -76,6 +78,7 @@ class SweepJob:
       randomize: the physics draws (`sim.randomize`).
       draw_configs: the task config of each draw, the nominal one first (one when not randomised).
       launcher: None to sweep in this process, or the Ray launcher's config (`launcher=ray`).
+      refine: the refinement and sub-cell samples (`refine.*`).
     """
 
     task: tasks.Task
@@ -87,6 +90,7 @@ class SweepJob:
     draw_configs: list
     collect_timeout_s: float | None = None
     launcher: Any = None
+    refine: Any = None
 
 
 def grid_from_dict(d: Mapping) -> ErrorGrid:
@@ -187,7 +191,17 @@ def sweep_job(d: Mapping, task_name: str) -> SweepJob:
         raise ConfigError(f"collect_timeout_s must be a positive number or null, got {timeout!r}")
     store = str(d["store"]) if "://" in str(d["store"]) else Path(d["store"])
     launcher = launcher_config(d.get("launcher") or {"name": "local"})
-    return SweepJob(task, task_config, grid, store, progress, randomize, configs, timeout, launcher)
+    from taskpose_mjx.sim.refine import RefineConfig
+
+    try:
+        refine = RefineConfig(**d.get("refine", {}))
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"refine: {e}") from None
+    if refine.enabled and launcher is not None:
+        raise ConfigError("refine=true runs in one process: it cannot take launcher=ray")
+    return SweepJob(
+        task, task_config, grid, store, progress, randomize, configs, timeout, launcher, refine
+    )
 
 
 def _multirun_job() -> tuple[int, str] | None:
@@ -289,6 +303,8 @@ def _sweep_app(cfg: Any) -> None:
         check_resumable,
         open_acceptance,
     )
+    from taskpose_mjx.core.multiscale import Lattice
+    from taskpose_mjx.sim import refine
     from taskpose_mjx.sim.sweep import (
         SweepInterrupted,
         SweepStalledError,
@@ -298,17 +314,23 @@ def _sweep_app(cfg: Any) -> None:
 
     try:
         job = sweep_job(*_resolved(cfg))
+        draws = job.refine.subcell(Lattice.of_grid(job.grid), 0)
         if job.launcher is None:
             # Refuse a store that cannot be resumed before a simulator is built or compiled.
-            task_config = job.task.resolve_config(job.task_config)
-            resuming = check_resumable(
-                job.store, outcome_config(job.grid, task_config, job.randomize)
+            config = outcome_config(
+                job.grid,
+                job.task.resolve_config(job.task_config),
+                job.randomize,
+                draws and draws.config(),
             )
+            resuming = check_resumable(job.store, config)
+            if job.refine.enabled:
+                refine.check_refinable(job.store, config, job.refine)
     except Exception as e:  # noqa: BLE001 - any config failure becomes the one-line message
         _fail("taskpose-sweep", e)
     if job.launcher is not None:
         return _launch_ray(job)
-    if resuming and open_acceptance(job.store).complete == 1.0:
+    if not job.refine.enabled and resuming and open_acceptance(job.store).complete == 1.0:
         print(f"{job.store}: complete, nothing to simulate ({job.grid.size} cells)")
         return
     simulators = []
@@ -319,14 +341,26 @@ def _sweep_app(cfg: Any) -> None:
         except (OSError, ValueError) as e:  # e.g. an unreadable mesh, a bad physics option
             _fail("taskpose-sweep", e)
         print(f"taskpose-sweep: {_start_line(simulators[0], job)}", file=sys.stderr, flush=True)
-        summary = run_sweep(
-            job.store,
-            job.grid,
-            simulators if job.randomize.active else simulators[0],
-            randomize=job.randomize,
-            progress=job.progress,
-            collect_timeout_s=job.collect_timeout_s,
-        )
+        sims = simulators if job.randomize.active else simulators[0]
+        if job.refine.enabled:
+            summary = refine.run_refine(
+                job.store,
+                job.grid,
+                sims,
+                job.refine,
+                randomize=job.randomize,
+                progress=job.progress,
+            )
+        else:
+            summary = run_sweep(
+                job.store,
+                job.grid,
+                sims,
+                randomize=job.randomize,
+                cell_draws=draws,
+                progress=job.progress,
+                collect_timeout_s=job.collect_timeout_s,
+            )
     except AcceptanceMapError as e:
         _fail("taskpose-sweep", e)
     except SweepStalledError as e:
@@ -521,8 +555,19 @@ def _hydra_main(app: Any, config_name: str, prog: str) -> None:
     _report_multirun(prog)
 
 
+def refine_shorthand(argv: list[str]) -> list[str]:
+    """`refine=true` / `refine=false` as `refine.enabled=...` (Hydra cannot set a node to a bool)."""
+    return [
+        f"refine.enabled={a.split('=', 1)[1]}"
+        if a.split("=", 1)[0] in ("refine", "+refine") and "=" in a
+        else a
+        for a in argv
+    ]
+
+
 def sweep_main() -> None:
     """`taskpose-sweep`: simulate a grid into an acceptance map (Hydra overrides as arguments)."""
+    sys.argv[1:] = refine_shorthand(sys.argv[1:])
     _hydra_main(_sweep_app, "config", "taskpose-sweep")
 
 
@@ -610,7 +655,10 @@ def load_rotation_set(path: str | Path) -> tuple[np.ndarray, ...]:
 
 
 def score_main(argv: list[str] | None = None) -> None:
-    """`taskpose-score STORE (DIST.npz | --example) [--p-thres X] [--no-unstable]`."""
+    """`taskpose-score STORE (DIST.npz | --example) [--p-thres X] [--no-unstable]`.
+
+    A refined store (`refine=true`) is scored at the finest level covering each sample.
+    """
     parser = argparse.ArgumentParser(
         prog="taskpose-score",
         description="Print P(success) of a pose distribution against an acceptance map.",
@@ -630,17 +678,32 @@ def score_main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--no-unstable", action="store_true", help="do not count unstable successes (code 3)"
     )
+    parser.add_argument(
+        "--soft",
+        action="store_true",
+        help="score each cell's success rate (sub-cell or physics draws) as a graded acceptance",
+    )
     args = parser.parse_args(argv)
     if (args.dist is None) == (not args.example):
         parser.error("give either DIST.npz or --example")
     from taskpose_mjx.core.acceptance_map import open_acceptance
+    from taskpose_mjx.core.multiscale import MultiscaleMap, open_multiscale
     from taskpose_mjx.core.rotation_set import success_probability_rotation_set
     from taskpose_mjx.core.success_probability import success_probability
 
     try:
-        amap = open_acceptance(args.store)
+        amap = open_multiscale(args.store)
+        if not amap.depth:  # a plain map: the dense array (and the scorer's fast paths)
+            amap = open_acceptance(args.store)
         path = example_distribution_path() if args.example else args.dist
-        acceptance = amap.acceptance(count_unstable=not args.no_unstable)
+        if args.soft and not amap.has_success_rate:
+            raise ValueError(f"{args.store} has no success_rate: --soft needs one")
+        if args.soft and isinstance(amap, MultiscaleMap):
+            acceptance = amap.acceptance(soft=True)
+        elif args.soft:
+            acceptance = np.asarray(amap.success_rate[...], np.float32)
+        else:
+            acceptance = amap.acceptance(count_unstable=not args.no_unstable)
         if "rotations" in read_npz(path):
             dist = load_rotation_set(path)
             p = success_probability_rotation_set(acceptance, amap.grid, *dist, args.p_thres)

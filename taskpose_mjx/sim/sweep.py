@@ -19,6 +19,9 @@ A watchdog bounds every collect: a simulator that gives no codes for a batch wit
 `collect_timeout_s` raises `SweepStalledError` naming the batch, its first cell and its chunk. The
 chunks written until then stay written, so re-running resumes after them.
 
+Sub-cell outcomes: given `cell_draws`, each cell is simulated at K errors drawn inside it
+(`refine.SubcellDraws`), composing with the physics draws below.
+
 Robustness mode: given K simulators (the nominal physics and K - 1 seeded draws of friction, mass and
 finger force, `physics_draws`), every batch goes to all K; the map's `outcome` gets the majority code
 and `success_rate` the fraction of draws that succeeded.
@@ -33,7 +36,7 @@ import signal
 import threading
 import time
 from collections.abc import Collection, Iterator, Mapping, Sequence
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from tqdm import tqdm
@@ -42,6 +45,25 @@ from taskpose_mjx.core import acceptance_map
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.outcomes import SUCCEEDED, Outcome
 from taskpose_mjx.sim.boundary import Simulator, pad
+
+
+class CellDraws(Protocol):
+    """Errors inside each cell (sub-cell outcomes), simulated in place of the cell's centre.
+
+    Attributes:
+      n: errors per cell.
+    """
+
+    n: int
+
+    def errors(self, flat: np.ndarray) -> np.ndarray:
+        """The (n, cells, 6) errors of cells given by flat grid indices; a function of each cell."""
+        ...
+
+    def config(self) -> dict:
+        """What the draws depend on (JSON-safe), part of the store's config hash."""
+        ...
+
 
 # Settings (of `sim`) that change how fast a sweep runs, never which outcome a cell gets; a store
 # may be resumed with different values of these.
@@ -217,7 +239,10 @@ def _strip_execution(value: Any) -> Any:
 
 
 def outcome_config(
-    grid: ErrorGrid, task_config: Any, randomize: RandomizeConfig | None = None
+    grid: ErrorGrid,
+    task_config: Any,
+    randomize: RandomizeConfig | None = None,
+    subcell: Mapping | None = None,
 ) -> dict:
     """The config a store's hash covers: the grid and the task config without execution settings.
 
@@ -225,9 +250,12 @@ def outcome_config(
       grid: the error grid.
       task_config: the task's frozen config dataclass (or an equivalent JSON-safe mapping).
       randomize: the physics draws, when they are active.
+      subcell: the sub-cell draws (`CellDraws.config()`), when each cell is simulated at several
+        errors inside it.
 
     Returns:
-      A JSON-safe dict `{"grid": ..., "task": ...}` (plus `"randomize"` when active).
+      A JSON-safe dict `{"grid": ..., "task": ...}` (plus `"randomize"` and `"subcell"` when
+      active).
     """
     task = (
         dataclasses.asdict(task_config)
@@ -237,6 +265,8 @@ def outcome_config(
     out = {"grid": grid.to_attrs(), "task": _strip_execution(task)}
     if randomize is not None and randomize.active:
         out["randomize"] = dataclasses.asdict(randomize)
+    if subcell is not None:
+        out["subcell"] = dict(subcell)
     return out
 
 
@@ -245,6 +275,7 @@ def create_store(
     grid: ErrorGrid,
     sims: Sequence[Simulator],
     randomize: RandomizeConfig | None = None,
+    cell_draws: CellDraws | None = None,
 ) -> acceptance_map.AcceptanceMap:
     """Creates the store a sweep of these simulators writes, or opens it for resuming.
 
@@ -254,20 +285,23 @@ def create_store(
       sims: the simulators, one per physics draw (nominal first); their first's `config` and
         `metadata()` describe the store.
       randomize: the physics draws, when active.
+      cell_draws: the sub-cell draws, when each cell is simulated at K errors inside it.
 
     Raises:
       acceptance_map.AcceptanceMapError: when the store cannot be created or resumed.
     """
-    draws = len(sims)
+    physics = len(sims)
+    draws = physics * (cell_draws.n if cell_draws is not None else 1)
     task_config = sims[0].config
     metadata = dict(sims[0].metadata())
-    if draws > 1:
+    if physics > 1:
         metadata["randomize"] = {
             **dataclasses.asdict(randomize),
             "draws": physics_draws(task_config, randomize)[1],
         }
-    config = outcome_config(grid, task_config, randomize)
-    return acceptance_map.create_or_resume(store, grid, config, metadata, draws > 1)
+    cell_config = cell_draws and cell_draws.config()
+    config = outcome_config(grid, task_config, randomize, cell_config)
+    return acceptance_map.create_or_resume(store, grid, config, metadata, success_rate=draws > 1)
 
 
 @dataclasses.dataclass
@@ -363,9 +397,11 @@ def run_sweep(
     simulator: Simulator | Sequence[Simulator],
     *,
     randomize: RandomizeConfig | None = None,
+    cell_draws: CellDraws | None = None,
     progress: bool = True,
     collect_timeout_s: float | None = DEFAULT_COLLECT_TIMEOUT_S,
     shards: Collection[tuple[int, ...]] | None = None,
+    desc: str | None = None,
 ) -> SweepSummary:
     """Simulates every cell of `grid` not yet in the store and writes the outcome codes.
 
@@ -376,12 +412,16 @@ def run_sweep(
         `physics_draws` (nominal first) in robustness mode; not closed here. The store's hash
         covers the (first) simulator's `config` without execution settings.
       randomize: the physics draws the simulators were built from (robustness mode).
+      cell_draws: K errors inside each cell in place of its centre (sub-cell outcomes); each
+        goes to every simulator, and the cell gets the majority code and the success rate of
+        all K x draws outcomes.
       progress: whether to show a tqdm bar (cells done, cells/s, env-steps/s) on stderr.
       collect_timeout_s: seconds to wait for one simulator's codes of one batch (after its
         dispatch returned, i.e. after any compilation); None waits forever.
       shards: simulate only these shards (indices on the translation shard grid,
         `AcceptanceMap.shard_of`) of an existing store, beside other writers of other shards;
         the summary is then not stored (the whole run's is the launcher's to write).
+      desc: the bar's label (the store's name by default).
 
     Returns:
       The summary, also stored as the map's `summary` attribute when this run simulated cells
@@ -400,16 +440,19 @@ def run_sweep(
         raise ValueError(f"collect_timeout_s must be positive or None, got {collect_timeout_s!r}")
     start = time.perf_counter()
     sims = list(simulator) if isinstance(simulator, Sequence) else [simulator]
-    draws = max(randomize.n, 1) if randomize is not None else 1
-    if len(sims) != draws:
-        raise ValueError(f"{len(sims)} simulators for {draws} physics draws")
+    physics = max(randomize.n, 1) if randomize is not None else 1
+    if len(sims) != physics:
+        raise ValueError(f"{len(sims)} simulators for {physics} physics draws")
+    draws = physics * (cell_draws.n if cell_draws is not None else 1)
     batch_size = int(sims[0].batch_size)
     if any(int(s.batch_size) != batch_size for s in sims):
         raise ValueError(f"simulators disagree on the batch size: {[s.batch_size for s in sims]}")
+    cell_config = cell_draws and cell_draws.config()
     if shards is None:
-        amap = create_store(store, grid, sims, randomize)
+        amap = create_store(store, grid, sims, randomize, cell_draws)
     else:
-        amap = acceptance_map.open_shared(store, outcome_config(grid, sims[0].config, randomize))
+        config = outcome_config(grid, sims[0].config, randomize, cell_config)
+        amap = acceptance_map.open_shared(store, config)
         shards = {tuple(int(i) for i in s) for s in shards}
     done = amap.done_chunks()
     todo = [
@@ -418,14 +461,14 @@ def run_sweep(
         if not done[c] and (shards is None or amap.shard_of(c) in shards)
     ]
     remaining = sum(math.prod(s.stop - s.start for s in amap.chunk_slices(c)) for c in todo)
-    steps_per_cell = sum(int(s.steps_per_cell) for s in sims)
+    steps_per_cell = sum(int(s.steps_per_cell) for s in sims) * (draws // physics)
     bar = tqdm(
         total=remaining if shards is not None else grid.size,
         initial=0 if shards is not None else grid.size - remaining,
         unit="cell",
         disable=not progress,
         dynamic_ncols=True,
-        desc=os.path.basename(str(amap.path)),
+        desc=desc or os.path.basename(str(amap.path)),
     )
     buffers: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
     filled: collections.Counter = collections.Counter()
@@ -510,8 +553,12 @@ def run_sweep(
     in_flight: collections.deque = collections.deque()
     try:
         for batch in _batches(amap, todo, batch_size):
-            errors = pad(grid.errors(batch.flat), batch_size)
-            in_flight.append((batch, [sim.dispatch(errors) for sim in sims]))
+            if cell_draws is None:
+                inside = [grid.errors(batch.flat)]
+            else:
+                inside = cell_draws.errors(batch.flat)
+            thunks = [sim.dispatch(pad(e, batch_size)) for e in inside for sim in sims]
+            in_flight.append((batch, thunks))
             if len(in_flight) > 1:
                 collect_next()
         while in_flight:
