@@ -28,3 +28,8 @@ coacd:
   resolution: 2000
   preprocess_resolution: 50
   mcts_iterations: 150
+# Any turn about its axis leaves the bowl (and a rim grasp) the same.
+symmetry:
+  yaw: any
+  axis_xy: [0.0, 0.0]
+  until_seen: null

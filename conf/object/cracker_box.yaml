@@ -25,3 +25,9 @@ coacd:
   resolution: 2000
   preprocess_resolution: 50
   mcts_iterations: 150
+# A half turn about the vertical axis leaves the box's shape and its grasp the same (the print
+# differs, which the base planner does not need).
+symmetry:
+  yaw: half_turn
+  axis_xy: [0.0, 0.0]
+  until_seen: null

@@ -24,3 +24,9 @@ coacd:
   resolution: 2000
   preprocess_resolution: 50
   mcts_iterations: 150
+# The body is round about its axis (x = -0.0123): while the handle is hidden any turn is a twin of
+# the estimate; once the handle has been seen its yaw is known.
+symmetry:
+  yaw: any
+  axis_xy: [-0.0123, 0.0]
+  until_seen: handle

@@ -27,3 +27,9 @@ coacd:
   resolution: 2000
   preprocess_resolution: 50
   mcts_iterations: 150
+# A half turn about the vertical axis leaves the bottle's shape (to the cap's offset) and its grasp
+# the same.
+symmetry:
+  yaw: half_turn
+  axis_xy: [0.0, 0.0]
+  until_seen: null

@@ -120,8 +120,14 @@ class GaussianUncertainty(_Thresholded):
     n: int = 500
 
     def score(self, estimate, samples, weights, context) -> float:
-        """The Henze-Zirkler p-value of the samples' error parameters."""
+        """The Henze-Zirkler p-value of the samples' error parameters (axes with spread)."""
         errors = np.asarray(sample_errors(estimate, samples), np.float64)
+        # An error axis without spread (a symmetry the planner has reduced, such as the bowl's
+        # turn) says nothing about normality; a distribution without spread is no Gaussian.
+        spread = np.ptp(errors, axis=0) > 1e-9
+        if not spread.any():
+            return 0.0
+        errors = errors[:, spread]
         w = None if weights is None else np.asarray(weights, np.float64)
         return normality.weighted_henze_zirkler(errors, w, n=self.n, seed=context.seed).p_value
 

@@ -42,6 +42,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from taskpose_mjx.core.error_space import sample_errors
+from taskpose_mjx.sim.objects.symmetry import about_axis
 
 
 @dataclasses.dataclass(frozen=True)
@@ -165,18 +166,6 @@ def _pose(euler_xyz: np.ndarray, pos: np.ndarray) -> np.ndarray:
 def error_pose(v: np.ndarray) -> np.ndarray:
     """Poses (..., 4, 4) of error 6-vectors (..., 6), in float64 numpy (`se3.pose_from_error`)."""
     return _pose(v[..., 3:], v[..., :3])
-
-
-def about_axis(theta: np.ndarray, axis_xy: tuple[float, float]) -> np.ndarray:
-    """Rotations (..., 4, 4) by `theta` about the vertical axis through `axis_xy`."""
-    theta = np.asarray(theta, np.float64)
-    a = np.array([axis_xy[0], axis_xy[1], 0.0])
-    c, s = np.cos(theta), np.sin(theta)
-    t = np.zeros(theta.shape + (4, 4))
-    t[..., 0, 0], t[..., 0, 1], t[..., 1, 0], t[..., 1, 1] = c, -s, s, c
-    t[..., 2, 2] = t[..., 3, 3] = 1.0
-    t[..., :3, 3] = a - t[..., :3, :3] @ a
-    return t
 
 
 def make_trial(

@@ -105,6 +105,41 @@ class CoacdConfig:
             )
 
 
+YAW_SYMMETRIES = ("none", "half_turn", "any")
+
+
+@dataclass(frozen=True)
+class SymmetryConfig:
+    """Rotations about the object's vertical axis that leave its shape and its grasp the same.
+
+    A robot planning from an estimate may replace the estimated yaw by any twin of it under these
+    rotations (its base planner picks the twin nearest its approach direction); no simulated
+    outcome depends on this, so stores do not hash it.
+
+    Attributes:
+        yaw: `none`, `half_turn` (boxes and bottles: a turn by pi) or `any` (the bowl).
+        axis_xy: where the symmetry axis meets the table, in the object frame (m).
+        until_seen: a feature that breaks the symmetry once the camera has seen it (the mug's
+            `handle`): from then on the estimated yaw stands; None when nothing breaks it.
+    """
+
+    yaw: str = "none"
+    axis_xy: tuple[float, float] = (0.0, 0.0)
+    until_seen: str | None = None
+
+    def __post_init__(self):
+        if self.yaw not in YAW_SYMMETRIES:
+            raise ValueError(
+                f"symmetry.yaw must be one of {', '.join(YAW_SYMMETRIES)}, got {self.yaw!r}"
+            )
+        axis = tuple(_number(v, "symmetry.axis_xy") for v in self.axis_xy)
+        if len(axis) != 2:
+            raise ValueError(f"symmetry.axis_xy must be two numbers, got {self.axis_xy!r}")
+        object.__setattr__(self, "axis_xy", axis)
+        if self.until_seen is not None and self.yaw == "none":
+            raise ValueError("symmetry.until_seen needs a symmetry (yaw half_turn or any) to break")
+
+
 @dataclass(frozen=True)
 class ObjectConfig:
     """What to grasp: geometry source, physical properties and the default grasp.
@@ -118,6 +153,7 @@ class ObjectConfig:
         scale: Uniform scale applied after `euler`.
         euler: Rotation (extrinsic 'xyz', radians) applied first, to stand a real mesh upright.
         coacd: Decomposition parameters (real meshes) and the per-hull vertex cap (all objects).
+        symmetry: The yaw twins a base planner may choose among (`SymmetryConfig`).
     """
 
     name: str
@@ -128,6 +164,7 @@ class ObjectConfig:
     scale: float = 1.0
     euler: tuple[float, float, float] = (0.0, 0.0, 0.0)
     coacd: CoacdConfig = field(default_factory=CoacdConfig)
+    symmetry: SymmetryConfig = field(default_factory=SymmetryConfig)
 
     def __post_init__(self):
         for f in ("mass", "friction", "scale"):
@@ -136,6 +173,8 @@ class ObjectConfig:
             raise ValueError(f"object grasp must be a GraspPose, got {self.grasp!r}")
         if not isinstance(self.coacd, CoacdConfig):
             raise ValueError(f"object coacd must be a CoacdConfig, got {self.coacd!r}")
+        if not isinstance(self.symmetry, SymmetryConfig):
+            raise ValueError(f"object symmetry must be a SymmetryConfig, got {self.symmetry!r}")
         if self.mesh is None and self.name not in PROCEDURAL_OBJECTS:
             raise ValueError(
                 f"unknown object {self.name!r}: known procedural objects are "
@@ -203,7 +242,8 @@ def config_from_dict(d: Mapping) -> ObjectConfig:
     """Builds an `ObjectConfig` from a plain mapping (e.g. a resolved Hydra config).
 
     Args:
-        d: Mapping with the fields of `ObjectConfig`; `grasp` and `coacd` are nested mappings.
+        d: Mapping with the fields of `ObjectConfig`; `grasp`, `coacd` and `symmetry` are nested
+            mappings.
 
     Returns:
         The frozen config; sequences become tuples.
@@ -225,6 +265,13 @@ def config_from_dict(d: Mapping) -> ObjectConfig:
         d["coacd"] = CoacdConfig(**d["coacd"])
     else:
         d.pop("coacd", None)
+    if d.get("symmetry") is not None:
+        if not isinstance(d["symmetry"], Mapping):
+            raise ValueError(f"object.symmetry must be a mapping, got {d['symmetry']!r}")
+        _check_keys(d["symmetry"], SymmetryConfig, "object.symmetry")
+        d["symmetry"] = SymmetryConfig(**d["symmetry"])
+    else:
+        d.pop("symmetry", None)
     return ObjectConfig(**d)
 
 

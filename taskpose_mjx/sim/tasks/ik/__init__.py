@@ -245,7 +245,8 @@ def rollout_params(cfg: IkConfig, m: mujoco.MjModel) -> IkParams:
         geoms=arr(chain["geoms"]),
         geom_body=tuple(int(b) for b in chain["geom_body"]),
         index=idx,
-        task=cfg.task,
+        # The base pose enters traced (T_ob): simulators of other bases share the compilation.
+        task=dataclasses.replace(cfg.task, base_pos=(0.0, 0.0), base_yaw=0.0),
     )
 
 
@@ -277,7 +278,20 @@ def rollout(params: IkParams, error: jax.Array) -> jax.Array:
         params: `rollout_params(...)` of the same asset.
         error: (6,) error (tx, ty, tz, rx, ry, rz).
     """
-    base = base_pose(error, params.T_wo, params.T_ob)
+    return reach(params, base_pose(error, params.T_wo, params.T_ob))
+
+
+def reach(params: IkParams, base: jax.Array) -> jax.Array:
+    """The outcome code (uint8 scalar) of the grasp from a planar base pose in the world.
+
+    INVALID when the base footprint overlaps the table, SUCCESS when a collision-free IK solution
+    reaches the grasp, FAILURE otherwise. Pure and unbatched (the rollout's second half, and the
+    cell of an inverse-reachability map, `base_selection.inverse_reachability`).
+
+    Args:
+        params: `rollout_params(...)` of the same asset.
+        base: (3,) base pose (x, y, yaw) in the world.
+    """
     ok = solver.reached(*solver.solve(base, params.target_pos, params.target_rot, params), params)
     code = jp.where(jp.any(ok), Outcome.SUCCESS, Outcome.FAILURE)
     collides = collision.footprint_collides(base, params)
