@@ -6,14 +6,15 @@ executed with. From it:
 
 - calibration: Ours's mean predicted success probability at execution against the observed rate;
 - the probability at view 1 against BE's outcomes (BE grasps at view 1 of every trial, so Ours's
-  first score predicts exactly the grasp BE made), its Brier score and BE's base rate;
+  first score predicts exactly the grasp BE made; in the IK experiment only the trials where BE's
+  first planned base was clear of the table), its Brier score and BE's base rate;
 - the trace of every failed Ours grasp: its true error, whether it lies inside the grid and, when
   the experiment's maps are there (`maps/grasp_cpu/`, swept by the same command), the code of
   the cell it snaps to: an accepted cell means the grid's discretisation misjudged it.
 
     python results/derive.py [--task grasp] [--results results] [--maps maps/grasp_cpu]
         [--also results/ours_threshold_0.9]
-    python results/derive.py --task ik --maps maps/ik_experiment
+    python results/derive.py --task ik --maps maps/ik_canonical
 
 Prints markdown; `--also` adds the calibration line of a second run (e.g. Ours at 0.9).
 """
@@ -53,10 +54,16 @@ def calibration(rows: list[dict]) -> str:
     )
 
 
+def _trial(row: dict) -> tuple:
+    """A trial's key: (seed, object, trial); the grasp experiment's rows have no seed."""
+    return row.get("seed", ""), row["object"], row["trial"]
+
+
 def view_one_table(rows: list[dict]) -> str:
     """Ours's success probability at view 1, binned, against BE's success rate in those trials."""
-    be = {(r["object"], r["trial"]): r["code"] in SUCCEEDED for r in rows if r["method"] == "BE"}
-    p1 = {(r["object"], r["trial"]): r["scores"][0] for r in rows if r["method"] == "Ours"}
+    # BE executes at view 1 unless its planned base stood in the table (the IK protocol waits).
+    be = {_trial(r): r["code"] in SUCCEEDED for r in rows if r["method"] == "BE" and r["view"] == 1}
+    p1 = {_trial(r): r["scores"][0] for r in rows if r["method"] == "Ours"}
     keys = sorted(be)
     p = np.array([p1[k] for k in keys])
     ok = np.array([be[k] for k in keys], float)
@@ -70,7 +77,10 @@ def view_one_table(rows: list[dict]) -> str:
         ("0.9 and above", 0.9, 2),
     ):
         sel = (p >= lo) & (p < hi)
-        lines.append(f"| {label} | {sel.sum()} | {p[sel].mean():.2f} | {ok[sel].mean():.2f} |")
+        if sel.any():
+            lines.append(f"| {label} | {sel.sum()} | {p[sel].mean():.2f} | {ok[sel].mean():.2f} |")
+        else:
+            lines.append(f"| {label} | 0 | - | - |")
     brier = np.mean((p - ok) ** 2)
     return (
         "\n".join(lines) + f"\n\n(Brier score {brier:.3f} against a base rate of {ok.mean():.2f}.)"
@@ -102,10 +112,11 @@ def failure_traces(rows: list[dict], maps: Path | None, task: str) -> str:
         if inside and maps is not None and (maps / f"{r['object']}.zarr").exists():
             amap = open_acceptance(maps / f"{r['object']}.zarr")
             code = Outcome(int(amap.outcome[np.unravel_index(flat, grid.shape)])).key
+        trial = f"{r['trial']} (seed {r['seed']})" if "seed" in r else r["trial"]
         shown = " ".join(f"{1000 * v:+.1f}" for v in e[:3]) + " / "
         shown += " ".join(f"{np.degrees(v):+.1f}" for v in e[3:])
         lines.append(
-            f"| {r['object']} | {r['trial']} | {r['view']} | {r['scores'][-1]:.2f} | {shown} | "
+            f"| {r['object']} | {trial} | {r['view']} | {r['scores'][-1]:.2f} | {shown} | "
             f"{'yes' if inside else 'no'} | {code} |"
         )
     return "\n".join(lines)
@@ -119,7 +130,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--also", type=Path, action="append", default=[], help="another run")
     args = parser.parse_args(argv)
     rows = read_trials(args.results, args.task)
-    default_maps = {"grasp": "maps/grasp_cpu", "ik": "maps/ik_experiment"}[args.task]
+    default_maps = {"grasp": "maps/grasp_cpu", "ik": "maps/ik_canonical"}[args.task]
     maps = args.maps or Path(default_maps)
     maps = maps if maps.is_dir() else None
     out = ["## Calibration", "", calibration(rows)]

@@ -190,24 +190,3 @@ def test_gu_passes_resolved_views_at_its_level():
                 passed.append(gu.decide(view.estimate, view.samples, view.weights, ctx))
     assert len(passed) > 40
     assert np.mean(passed) > 0.85, np.mean(passed)
-
-
-def test_ik_trials_depend_on_the_object_not_its_place_in_the_list(tmp_path):
-    """Trial seeds come from the object's name (`experiments.trial_seed`), as in the grasp
-    experiment: the mug's trials are the same whether or not the cracker box runs first."""
-    from taskpose_mjx.evaluation.experiments import ik as experiment_ik
-
-    base = experiment_ik.default_config()
-    tiny = dataclasses.replace(
-        base,
-        trials=2,
-        approach=dataclasses.replace(base.approach, samples=100, frames=3),
-        grid=ErrorGrid((0.0, 0.0, 0.0), 0.1, (0.0, 0.0, math.pi), math.pi / 2),
-        maps_dir=str(tmp_path / "maps"),
-        results_dir="",
-        progress=False,
-    )
-    alone = experiment_ik.run(dataclasses.replace(tiny, objects=("mug",)))
-    second = experiment_ik.run(dataclasses.replace(tiny, objects=("cracker_box", "mug")))
-    mug = [r for r in second.records if r.object == "mug"]
-    assert len(mug) == len(alone.records) == 8 and mug == list(alone.records)

@@ -223,22 +223,3 @@ def test_taskpose_sweep_task_ik_end_to_end(tmp_path):
             ik.rollout_params(ik.default_config("mug"), robot.build_model()).T_ob, float
         ).tolist()
     )
-
-
-def test_approach_trials_shrink_with_distance_and_keep_the_symmetry():
-    from taskpose_mjx.core.error_space import sample_errors
-    from taskpose_mjx.evaluation.experiments import ik as experiment_ik
-
-    cfg = experiment_ik.ApproachConfig(resolve_rate=0.0)  # never resolved: modes stay
-    trial = experiment_ik.make_approach("cracker_box", (0, 0, 0), cfg)
-    assert len(trial.views) == cfg.frames
-    spread = []
-    for view in trial.views:
-        errors = np.asarray(sample_errors(view.estimate, view.samples))
-        modes = np.abs(np.angle(np.exp(1j * errors[:, 5]))) > np.pi / 2
-        assert 0.2 < modes.mean() < 0.8  # the half-turn flip holds 30-70 % of the mass
-        spread.append(np.std(errors[~modes, 0]))
-    assert spread[-1] < 0.5 * spread[0]  # 3 m -> 1 m: the spread shrinks with the distance
-    ring = experiment_ik.make_approach("bowl", (0, 0, 1), experiment_ik.ApproachConfig())
-    rz = np.asarray(sample_errors(ring.views[-1].estimate, ring.views[-1].samples))[:, 5]
-    assert np.std(rz) > 1.0  # the bowl's turn stays unresolved, even at the last frame

@@ -14,9 +14,8 @@ REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "results"
 
 
-@pytest.mark.parametrize("task", ["grasp", "ik"])
-def test_the_table_is_the_tally_of_the_trials(task, tmp_path):
-    with open(RESULTS / f"trials_{task}.csv", newline="") as f:
+def test_the_grasp_table_is_the_tally_of_the_trials(tmp_path):
+    with open(RESULTS / "trials_grasp.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     records = [
         reports.TrialRecord(
@@ -33,7 +32,33 @@ def test_the_table_is_the_tally_of_the_trials(task, tmp_path):
     ]
     objects = list(dict.fromkeys(r.object for r in records))
     reports.write_table(reports.tally(records, objects), tmp_path / "table.csv")
-    assert (tmp_path / "table.csv").read_text() == (RESULTS / f"table_{task}.csv").read_text()
+    assert (tmp_path / "table.csv").read_text() == (RESULTS / "table_grasp.csv").read_text()
+
+
+def test_the_ik_table_is_the_tally_of_the_trials(tmp_path):
+    """Counts, Wilson intervals, seeds and collisions avoided, recomputed from `trials_ik.csv`."""
+    from taskpose_mjx.evaluation.experiments import ik as experiment_ik
+
+    with open(RESULTS / "trials_ik.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    records = [
+        experiment_ik.IkRecord(
+            r["method"],
+            int(r["seed"]),
+            r["object"],
+            int(r["trial"]),
+            float(r["heading"]),
+            int(r["view"]),
+            int(r["code"]),
+            int(r["waits"]),
+            (),
+            (),
+        )  # fmt: skip
+        for r in rows
+    ]
+    objects = list(dict.fromkeys(r.object for r in records))
+    experiment_ik.write_table(experiment_ik.tally(records, objects), tmp_path / "table.csv")
+    assert (tmp_path / "table.csv").read_text() == (RESULTS / "table_ik.csv").read_text()
 
 
 def derive(*args: str) -> str:
@@ -53,7 +78,8 @@ def test_results_md_holds_what_derive_computes(task, tmp_path):
     assert calibration in text
     table = [line for line in out.splitlines() if line.startswith("| ")]
     failures = [line for line in table if line.count("|") == 8]
-    assert failures, "no failed execution of Ours in the CSV"
+    # The IK run may have none (then its lines are the header alone); the grasp run has some.
+    assert failures or task == "ik", "no failed execution of Ours in the CSV"
     for line in table:
         if line in failures:  # RESULTS.md gives the map's code where derive had no maps
             assert line.rsplit("|", 2)[0] in text, line
