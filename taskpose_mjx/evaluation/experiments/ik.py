@@ -39,10 +39,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from taskpose_mjx.config import from_dict
 from taskpose_mjx.core.acceptance_map import open_acceptance
-from taskpose_mjx.core.error_space import sample_errors
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.evaluation import approach_tracking, policies, statistics
 from taskpose_mjx.evaluation.experiments import trial_seed, view_seed
@@ -286,7 +286,10 @@ def canonical_frame(
     est = planner.canonical(frame.estimate, frame.seen)
     samples = symmetry.canonical(frame.samples, sym, est, frame.seen)
     truth = symmetry.canonical(true_pose, sym, est, frame.seen)
-    return est, samples, np.asarray(sample_errors(est, truth[None]), np.float64)[0]
+    # One pose: numpy, as `sample_errors` computes it (eager JAX costs ~0.3 s a call here).
+    eps = np.linalg.inv(est) @ truth
+    error = np.concatenate([eps[:3, 3], Rotation.from_matrix(eps[:3, :3]).as_euler("xyz")])
+    return est, samples, error
 
 
 def decide(
