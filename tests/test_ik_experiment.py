@@ -133,6 +133,7 @@ def test_trials_depend_on_the_object_and_seed_not_on_the_others(tiny, tmp_path):
     )
     experiment_ik.write_table(rebuilt, tmp_path / "again.csv")
     assert (tmp_path / "again.csv").read_text() == (out / "table_ik.csv").read_text()
+    assert (out / "reachability_ik.png").stat().st_size > 10_000
     with open(out / "comparisons_ik.csv", newline="") as f:
         comparisons = list(csv.DictReader(f))
     assert [(c["baseline"], c["outcome"]) for c in comparisons] == [

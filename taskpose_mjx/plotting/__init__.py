@@ -8,12 +8,12 @@ colours of `taskpose_mjx.outcomes.Outcome`.
 - `decisions.py`: success probability against the cell threshold, one trial's decisions;
 - `trials.py`: a synthetic trial's distributions, view by view;
 - `experiments.py`: a decision experiment's outcome per method, beside the paper's;
-- `ik.py`: the IK task's base poses from above (the paper's Fig. 3).
+- `ik.py`: the IK task's base poses from above (the paper's Fig. 3), inverse-reachability maps.
 """
 
 from taskpose_mjx.plotting.decisions import plot_decisions, plot_success_curves
 from taskpose_mjx.plotting.experiments import plot_decision_counts
-from taskpose_mjx.plotting.ik import plot_base_poses
+from taskpose_mjx.plotting.ik import plot_base_poses, plot_reachability
 from taskpose_mjx.plotting.maps import (
     OUTCOME_CMAP,
     OUTCOME_COLOURS,
@@ -39,6 +39,7 @@ __all__ = [
     "plot_decisions",
     "plot_error_space",
     "plot_images",
+    "plot_reachability",
     "plot_success_curves",
     "plot_trial",
     "tool_poses",

@@ -1,6 +1,10 @@
-"""A top-down picture of the base poses around the selected one, by outcome (the paper's Fig. 3)."""
+"""Top-down pictures of the IK task: the base poses around the selected one, by outcome (the paper's
+Fig. 3), and each object's inverse-reachability map with the base chosen at its centre."""
 
-from collections.abc import Sequence
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -8,6 +12,9 @@ from matplotlib.patches import Polygon, Rectangle
 
 from taskpose_mjx.outcomes import Outcome
 from taskpose_mjx.sim.tasks import ik
+
+if TYPE_CHECKING:
+    from taskpose_mjx.sim.tasks.ik import base_selection
 
 _LABELS = {
     Outcome.SUCCESS: "acceptable",
@@ -95,4 +102,52 @@ def plot_base_poses(
         ax.legend(loc="upper right", fontsize=7)
     if title:
         fig.suptitle(title, fontsize=9)
+    return fig
+
+
+def plot_reachability(
+    maps: Mapping[str, base_selection.ReachabilityMap],
+    bases: Mapping[str, Sequence[float]],
+    params: ik.IkParams,
+    figsize: Sequence[float] | None = None,
+) -> Figure:
+    """Each object's inverse-reachability map, with the table and the base chosen at its centre.
+
+    Args:
+      maps: per object, its `base_selection.ReachabilityMap` (object frame).
+      bases: per object, the chosen base (x, y, heading, ...) in the object frame.
+      params: an IK rollout's params, for the table and the base box (`T_wo` places the table).
+      figsize: the figure's size (in); 3 in per object by default.
+
+    Returns:
+      The figure.
+    """
+    names = list(maps)
+    fig = Figure(figsize=tuple(figsize or (3.0 * len(names), 3.4)))
+    fig.set_layout_engine("constrained")
+    axes = np.atleast_1d(fig.subplots(1, len(names), sharey=True))
+    T_wo = np.asarray(params.T_wo, float)
+    tc = np.asarray(params.table_pos[:2], float) - T_wo[:2, 3]
+    th = np.asarray(params.table_half[:2], float)
+    for ax, name in zip(axes, names, strict=True):
+        irm = maps[name]
+        step = irm.xs[1] - irm.xs[0]
+        gx, gy = np.meshgrid(irm.xs, irm.ys)
+        for code, label in _LABELS.items():
+            sel = irm.codes == code
+            ax.scatter(gx[sel], gy[sel], s=6, marker="s", color=code.colour, label=label)
+        ax.add_patch(Rectangle(tc - th, *(2 * th), fill=False, color="saddlebrown", lw=1))
+        x, y, h = (float(v) for v in bases[name][:3])
+        _footprint(ax, np.array([x, y, h]), params, color="k", lw=1.5, label="chosen base")
+        ax.plot([0.0], [0.0], "o", color="tab:orange", label="object")
+        ax.set_xlim(irm.xs[0] - step, irm.xs[-1] + step)
+        ax.set_ylim(irm.ys[0] - step, irm.ys[-1] + step)
+        ax.set_aspect("equal")
+        ax.set_title(name.replace("_", " "), fontsize=9)
+        ax.set_xlabel("base x (m, object frame)")
+    axes[0].set_ylabel("base y (m)")
+    axes[-1].legend(loc="upper right", fontsize=6)
+    fig.suptitle(
+        "Inverse reachability: base positions facing the object, by IK outcome", fontsize=9
+    )
     return fig

@@ -27,7 +27,7 @@ Per object:
 `run(config)` writes `table_ik.csv` (per method and object: the counts with Wilson 95 % intervals,
 the seeds, the collisions avoided), `trials_ik.csv` (one row per method and trial),
 `comparisons_ik.csv` (Ours against each baseline on the same trials: exact McNemar and a paired
-bootstrap) and `table_ik.md`; `taskpose-evaluate task=ik` runs it (`conf/experiment/ik.yaml`).
+bootstrap), `table_ik.md` and `reachability_ik.png` (the inverse-reachability maps and bases); `taskpose-evaluate task=ik` runs it (`conf/experiment/ik.yaml`).
 """
 
 import csv
@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from taskpose_mjx import plotting
 from taskpose_mjx.config import from_dict
 from taskpose_mjx.core.acceptance_map import open_acceptance
 from taskpose_mjx.core.grid import ErrorGrid
@@ -242,7 +243,9 @@ class Results:
       records: every (method, trial) record.
       comparisons: Ours against each baseline, per outcome (success, failure).
       bases: each object's selected base (x, y, heading) in the object frame and its margin (m).
-      timings: wall seconds of each object's base selection, sweep and evaluation, and the total.
+      reachability: each object's inverse-reachability map.
+      timings: wall seconds of each object's base selection, sweep and evaluation, the total, and
+        the process's CPU seconds (`cpu`).
       sweeps: each object's sweep summary line.
     """
 
@@ -250,6 +253,7 @@ class Results:
     records: tuple[IkRecord, ...]
     comparisons: tuple[statistics.PairedComparison, ...]
     bases: dict[str, tuple[float, float, float, float]]
+    reachability: dict[str, base_selection.ReachabilityMap]
     timings: dict[str, float]
     sweeps: dict[str, str]
 
@@ -375,20 +379,22 @@ def run(config: IkExperimentConfig) -> Results:
       AcceptanceMapError: when a cached map was swept with another grid or task config (its
         config hash differs, e.g. another selected base); delete it, or choose another `maps_dir`.
     """
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     tracker = approach_tracking.make_tracker(config.tracker, config.synthetic)
     methods = config.policy.build()
     records: list[IkRecord] = []
     timings: dict[str, float] = {}
     sweeps: dict[str, str] = {}
     bases: dict[str, tuple[float, float, float, float]] = {}
+    irms: dict[str, base_selection.ReachabilityMap] = {}
     for name in config.objects:
         t0 = time.perf_counter()
         cfg = ik.default_config(name)
         cfg = dataclasses.replace(
             cfg, sim=dataclasses.replace(cfg.sim, batch_size=config.batch_size)
         )
-        cfg, irm = base_selection.select_base(cfg, config.reachability)
+        cfg, irms[name] = base_selection.select_base(cfg, config.reachability)
+        irm = irms[name]
         bases[name] = (*cfg.task.base_pos, cfg.task.base_yaw, irm.margin())
         timings[f"base/{name}"] = time.perf_counter() - t0
         simulator = ik.make_simulator(cfg)
@@ -426,10 +432,13 @@ def run(config: IkExperimentConfig) -> Results:
         finally:
             simulator.close()
     timings["total"] = time.perf_counter() - start
+    timings["cpu"] = time.process_time() - cpu_start
     rows = tally(records, config.objects)
-    results = Results(rows, tuple(records), compare(records), bases, timings, sweeps)
+    results = Results(rows, tuple(records), compare(records), bases, irms, timings, sweeps)
     if config.results_dir:
         write_results(results, config.results_dir)
+        figure = plotting.plot_reachability(irms, bases, params)
+        figure.savefig(Path(config.results_dir) / "reachability_ik.png", dpi=110)
     return results
 
 
@@ -583,4 +592,13 @@ def report(results: Results) -> str:
         f"{name}: base at ({x:+.2f}, {y:+.2f}) m heading {math.degrees(h):+.0f} deg, margin {m:.2f} m"
         for name, (x, y, h, m) in results.bases.items()
     )
-    return markdown_table(results) + "\n" + bases + "\n"
+    t = results.timings
+
+    def part(kind: str) -> float:
+        return sum(v for k, v in t.items() if k.startswith(f"{kind}/"))
+
+    clock = (
+        f"time: base selection {part('base'):.0f} s, sweeps {part('sweep'):.0f} s, trials "
+        f"{part('evaluate'):.0f} s, total {t['total']:.0f} s wall; {t['cpu']:.0f} s CPU"
+    )
+    return markdown_table(results) + "\n" + bases + "\n" + clock + "\n"
