@@ -14,7 +14,6 @@ approach:  # the drive from `start` to `end` metres along a heading drawn in `he
   end: 1.0
   headings: [-0.7853981633974483, 0.7853981633974483]
   camera_height: 0.5
-  base_heading: 0.0  # the base comes up square to the table's open side
 tracker: synthetic
 synthetic:  # the synthetic tracker; spreads per metre of distance
   samples: 500

@@ -13,8 +13,8 @@ Per object:
    along a heading drawn in `headings`, and the tracker (`approach_tracking.TRACKERS`) reports a
    distribution at each of `frames` frames.
 4. **Canonical frame.** At each frame the planner turns the estimate to its symmetric twin nearest
-   the robot's approach (the twin whose planned base comes up to the table along `base_heading`;
-   `symmetry.canonical`), and every sample and the truth to their twins nearest that estimate:
+   the robot's approach (the twin whose planned base comes up to the table as the selected base
+   does at the object's known place; `symmetry.canonical`), and every sample and the truth to their twins nearest that estimate:
    the bowl's ring, the boxes' flips and the hidden mug's arc collapse onto one pose. Every policy
    reads the canonical distribution; the true error is `inv(canonical estimate) @ canonical truth`.
 5. **Protocol.** At each frame every policy first checks the planned base (`T_wo @ estimate @
@@ -99,9 +99,6 @@ class ApproachConfig:
       headings: (low, high) of the drive's heading (rad, uniform per trial), 0 straight at the
         table's open side; the camera looks along it.
       camera_height: the camera's height above the table top (m).
-      base_heading: the heading (rad) along which the base comes up to the table, 0 square to its
-        open side: the robot's approach direction, to whose nearest twin the planner turns an
-        estimate.
     """
 
     frames: int = 30
@@ -109,7 +106,6 @@ class ApproachConfig:
     end: float = 1.0
     headings: tuple[float, float] = (-math.pi / 4, math.pi / 4)
     camera_height: float = 0.5
-    base_heading: float = 0.0
 
     def __post_init__(self):
         if int(self.frames) != self.frames or self.frames < 1:
@@ -290,6 +286,14 @@ def canonical_frame(
     est = planner.canonical(frame.estimate, frame.seen)
     samples = symmetry.canonical(frame.samples, sym, est, frame.seen)
     truth = symmetry.canonical(true_pose, sym, est, frame.seen)
+    # The map's cells and the executions' rollout place the canonical truth at the object's
+    # known place; a scene or a tracker that moves it would be simulated wrongly.
+    off = np.abs(truth - np.eye(4))
+    if off[:3, 3].max() > 1e-3 or off[:3, :3].max() > 1e-2:
+        raise ValueError(
+            "the canonical true pose must be the object's known place (the map's frame), "
+            f"got translation {truth[:3, 3].round(4)} and rotation off by {off[:3, :3].max():.3g}"
+        )
     # One pose: numpy, as `sample_errors` computes it (eager JAX costs ~0.3 s a call here).
     eps = np.linalg.inv(est) @ truth
     error = np.concatenate([eps[:3, 3], Rotation.from_matrix(eps[:3, :3]).as_euler("xyz")])
@@ -406,9 +410,7 @@ def run(config: IkExperimentConfig) -> Results:
             t0 = time.perf_counter()
             acceptance = open_acceptance(store).acceptance(config.policy.count_unstable)
             params = ik.rollout_params(cfg, robot.build_model())
-            planner = base_selection.BasePlanner(
-                cfg.object.symmetry, params, config.approach.base_heading
-            )
+            planner = base_selection.BasePlanner(cfg.object.symmetry, params)
             decided = []
             for seed in config.seeds:
                 for k in range(config.trials):

@@ -194,16 +194,20 @@ class BasePlanner:
         params: the IK rollout's params (`ik.rollout_params`): `T_wo` (the object's known place),
             `T_ob` (the selected base) and the table.
         base_heading: the heading (rad, world) along which the base comes up to the table: the
-            robot's approach direction, to whose twin an estimate is turned.
+            robot's approach direction, to whose twin an estimate is turned. None: the heading of
+            the selected base at the object's known place (`T_wo @ T_ob`), so that the twin is
+            the one nearest that place's orientation, the frame the task's maps are swept in.
     """
 
     symmetry: SymmetryConfig
     params: ik.IkParams
-    base_heading: float = 0.0
+    base_heading: float | None = None
 
     @property
     def reference(self) -> np.ndarray:
         """(4, 4) the object pose (nominal frame) whose twin places the base along `base_heading`."""
+        if self.base_heading is None:
+            return np.eye(4)
         T_wo, T_ob = (np.asarray(a, np.float64) for a in (self.params.T_wo, self.params.T_ob))
         offset = symmetry.heading(T_wo) + symmetry.heading(T_ob)
         return symmetry.heading_pose(float(symmetry.wrap(self.base_heading - offset)))
