@@ -86,3 +86,16 @@ def test_results_md_holds_what_derive_computes(task, tmp_path):
         else:
             assert line in text, line
     assert "(Brier score" in out and out.split("(Brier score")[1].split(")")[0] in text
+
+
+def test_results_md_holds_the_ik_tables_as_written():
+    """RESULTS.md's IK table and paired tests are `taskpose-evaluate task=ik`'s `table_ik.md`."""
+    text = (REPO / "RESULTS.md").read_text()
+    lines = [
+        line
+        for line in (RESULTS / "table_ik.md").read_text().splitlines()
+        if line.startswith("| ") and "---" not in line
+    ]
+    assert len(lines) == 2 + 4 + 6  # two headers, the methods, the comparisons
+    for line in lines:
+        assert line in text, line
