@@ -333,6 +333,8 @@ def main() -> None:
     from taskpose_mjx.sim import objects
 
     ycb = None if args.procedural else args.ycb
+    if not args.procedural and (ycb is None or not ycb.is_dir()):
+        p.error(f"no YCB folder at {ycb} (give --ycb PATH, or --procedural for the stand-ins)")
     names = args.objects or list(objects.PROCEDURAL_OBJECTS)
     grid = grid_of(args.grid, args.grid_args)
     results = {
