@@ -113,8 +113,8 @@ class SymmetryConfig:
     """Rotations about the object's vertical axis that leave its shape and its grasp the same.
 
     A robot planning from an estimate may replace the estimated yaw by any twin of it under these
-    rotations (its base planner picks the twin nearest its approach direction); no simulated
-    outcome depends on this, so stores do not hash it.
+    rotations (its base planner picks the twin nearest its approach direction). No simulated
+    outcome depends on it, yet it is part of the object's config and so of a store's hash.
 
     Attributes:
         yaw: `none`, `half_turn` (boxes and bottles: a turn by pi) or `any` (the bowl).

@@ -155,9 +155,7 @@ def store_metadata(cfg: Any, mesh_hash: str, T_ot: np.ndarray, **extra: Any) -> 
             "mesh_hash": mesh_hash,
             "mass": float(cfg.object.mass),
             "friction": float(cfg.object.friction),
-            # The symmetry is the base planner's business, not the simulator's: without it, adding
-            # or correcting a symmetry leaves every store's hash as it was.
-            "config": {k: v for k, v in dataclasses.asdict(cfg.object).items() if k != "symmetry"},
+            "config": dataclasses.asdict(cfg.object),
         },
         "gripper": dataclasses.asdict(cfg.gripper),
         "T_ot": np.asarray(T_ot, float).tolist(),
