@@ -30,9 +30,7 @@ from taskpose_mjx.sim.sweep import RandomizeConfig, physics_draws
 TASK_KEYS = ("task", "object", "gripper", "sim")
 GRID_KEYS = ("t_limits", "t_step", "r_limits", "r_step")
 SWEEP_KEYS = frozenset({*TASK_KEYS, "grid", "store", "progress", "refine"})
-RENDER_KEYS = frozenset(
-    {*TASK_KEYS, "grid", "store", "progress", "error", "out_dir", "width", "height"}
-)
+RENDER_KEYS = frozenset({*SWEEP_KEYS, "error", "out_dir", "width", "height"})
 EXIT_BAD_CONFIG = 2
 
 
