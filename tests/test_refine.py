@@ -284,3 +284,12 @@ def test_score_reads_a_refined_store_hard_and_soft(tmp_path, capsys):
         score_main([str(tmp_path / "m.zarr"), str(tmp_path / "d.npz"), *flags])
         expected = float(success_probability(acceptance, amap.grid, np.eye(4), samples))
         assert capsys.readouterr().out.strip() == f"P(success) = {expected:.4f}"
+
+
+def test_the_same_bytes_whatever_the_batch_size(tmp_path):
+    # A batch larger than a chunk of blocks (a GPU's) packs several chunks into one call.
+    cfg = RefineConfig(enabled=True, samples_per_cell=2)
+    refined(tmp_path / "a.zarr", cfg=cfg)
+    big = fake.FakeConfig(sim=fake.FakeSimConfig(batch_size=4096))
+    refined(tmp_path / "b.zarr", cfg=cfg, sim_cfg=big)
+    assert _array_bytes(tmp_path / "a.zarr") == _array_bytes(tmp_path / "b.zarr")

@@ -471,17 +471,18 @@ def _reachable_cells(lattice: Lattice) -> int:
 def _simulate_level(amap, level, sims, subcell, draws, progress, deadline=None) -> int:
     """Simulates the chunks of blocks of `level` that are not flagged done; returns cells done."""
     name = f"{multiscale.REFINE_GROUP}/{multiscale.level_name(level)}"
-    group = acceptance_map._open_group(amap.path, writable=True)[name]
-    done = group["done"][...].astype(bool)[: group.attrs["chunks"]]
+    group_arrays = acceptance_map._open_group(amap.path, writable=True)[name]
+    done = group_arrays["done"][...].astype(bool)[: group_arrays.attrs["chunks"]]
     n_blocks = amap.blocks(level)
     size = math.prod(amap.factors[level - 1])
-    per_chunk = group["outcome"].chunks[0]
+    per_chunk = group_arrays["outcome"].chunks[0]
     lattice = amap.lattices[level]
     index = amap.cell_index(level)
-    parent_codes = amap.codes(level - 1)[np.repeat(group["parent"][...], size)]
+    parents = np.repeat(group_arrays["parent"][...], size)
+    parent_codes = amap.codes(level - 1)[parents]
     parent_rates = amap.rates(level - 1)
     if parent_rates is not None:
-        parent_rates = parent_rates[np.repeat(group["parent"][...], size)]
+        parent_rates = parent_rates[parents]
     todo = [c for c in range(len(done)) if not done[c]]
     cells_left = sum(min(per_chunk, n_blocks - c * per_chunk) * size for c in todo)
     batch_size = int(sims[0].batch_size)
@@ -495,10 +496,13 @@ def _simulate_level(amap, level, sims, subcell, draws, progress, deadline=None) 
     )
     computed = 0
 
-    def dispatch(chunk: int):
-        lo, hi = chunk * per_chunk * size, min((chunk + 1) * per_chunk, n_blocks) * size
-        keys = np.arange(lo, hi)
-        skip = multiscale.unreachable(lattice, index[lo:hi])
+    def bounds(chunk: int) -> tuple[int, int]:
+        return chunk * per_chunk * size, min((chunk + 1) * per_chunk, n_blocks) * size
+
+    def dispatch(group: list[int]):
+        # Several chunks per device call when a batch holds more cells than a chunk (a GPU).
+        keys = np.concatenate([np.arange(*bounds(c)) for c in group])
+        skip = multiscale.unreachable(lattice, index[keys])
         run = keys[~skip]
         if subcell is None:
             inside = [lattice.centres(index[run])]
@@ -509,9 +513,9 @@ def _simulate_level(amap, level, sims, subcell, draws, progress, deadline=None) 
             padded = pad(errors, batch_size) if len(run) else np.zeros((0, 6))
             for i in range(0, len(padded), batch_size):
                 thunks.append([s.dispatch(padded[i : i + batch_size]) for s in sims])
-        return chunk, lo, hi, skip, thunks
+        return group, keys, skip, thunks
 
-    def collect(chunk, lo, hi, skip, thunks):
+    def collect(group, keys, skip, thunks):
         nonlocal computed
         n_run = int((~skip).sum())
         codes = np.zeros((draws, n_run), np.uint8)
@@ -522,29 +526,36 @@ def _simulate_level(amap, level, sims, subcell, draws, progress, deadline=None) 
                     row = d * len(sims) + s
                     got = [np.asarray(thunks[d * batches + b][s]()) for b in range(batches)]
                     codes[row] = np.concatenate(got)[:n_run]
-        outcome = np.zeros(hi - lo, np.uint8)
-        rate = np.zeros(hi - lo)
+        outcome = np.zeros(len(keys), np.uint8)
+        rate = np.zeros(len(keys))
         outcome[~skip] = codes[0] if draws == 1 else sweep.majority_code(codes)
         rate[~skip] = np.isin(codes, SUCCEEDED).mean(0) if n_run else 0.0
         # Unreachable children (ry beyond pi/2) take their parent's outcome.
-        outcome[skip] = parent_codes[lo:hi][skip]
+        outcome[skip] = parent_codes[keys][skip]
         if parent_rates is not None:
-            rate[skip] = parent_rates[lo:hi][skip]
-        rows = slice(lo // size, hi // size)
-        group["outcome"][rows] = outcome.reshape(-1, size)
-        if "success_rate" in group:
-            group["success_rate"][rows] = rate.reshape(-1, size).astype(np.float16)
-        group["done"][chunk] = 1
-        computed += hi - lo
-        bar.set_postfix_str(f"left {n_blocks * size - bar.n - (hi - lo)}", refresh=False)
-        bar.update(hi - lo)  # redraws the bar with the cells left at this level
+            rate[skip] = parent_rates[keys][skip]
+        offset = 0
+        for chunk in group:  # each chunk's codes, then its flag
+            lo, hi = bounds(chunk)
+            part = slice(offset, offset + hi - lo)
+            rows = slice(lo // size, hi // size)
+            group_arrays["outcome"][rows] = outcome[part].reshape(-1, size)
+            if "success_rate" in group_arrays:
+                group_arrays["success_rate"][rows] = rate[part].reshape(-1, size).astype(np.float16)
+            group_arrays["done"][chunk] = 1
+            offset += hi - lo
+            computed += hi - lo
+            bar.set_postfix_str(f"left {n_blocks * size - bar.n - (hi - lo)}", refresh=False)
+            bar.update(hi - lo)  # redraws the bar with the cells left at this level
 
+    per_call = max(1, batch_size // (per_chunk * size))
+    groups = [todo[i : i + per_call] for i in range(0, len(todo), per_call)]
     in_flight = []
     try:
-        for chunk in todo:
+        for group in groups:
             if deadline is not None and time.perf_counter() > deadline:
                 break
-            in_flight.append(dispatch(chunk))
+            in_flight.append(dispatch(group))
             if len(in_flight) > 1:
                 collect(*in_flight.pop(0))
         while in_flight:
