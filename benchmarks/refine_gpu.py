@@ -10,7 +10,7 @@ blocks, simulations, completeness, wall time and rate, and the uniform fine grid
 at the level-0 sweep's measured rate.
 
     XLA_PYTHON_CLIENT_PREALLOCATE=false python benchmarks/refine_gpu.py --objects cracker_box \
-        --batch-size 32768 --budget-s 420 --out $OUT/refine_gpu.json
+        --batch-size 32768 --budget-s 300 --out $OUT/refine_gpu_h100.json
 
 `--tiny --backend native --batch-size 64` runs a small grid natively (the CPU check of the script).
 """
