@@ -48,7 +48,9 @@ def run_object(name: str, grid: ErrorGrid, args) -> dict:
     cfg = grasp.default_config(name)
     cfg = dataclasses.replace(
         cfg,
-        sim=dataclasses.replace(cfg.sim, backend="mjx", impl=args.impl, batch_size=args.batch_size),
+        sim=dataclasses.replace(
+            cfg.sim, backend=args.backend, impl=args.impl, batch_size=args.batch_size
+        ),
     )
     rcfg = refine.RefineConfig(enabled=True, levels=args.levels, factor=2)
     store = Path(args.store_dir) / f"{name}.zarr"
