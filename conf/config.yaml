@@ -2,6 +2,7 @@
 #   taskpose-sweep                                   # grasp of the cracker box on the grasp grid
 #   taskpose-sweep grid=quickstart sim=native        # a small grid on CPU cores
 #   taskpose-sweep -m object=cracker_box,mug         # one store per object
+#   taskpose-sweep launcher=ray                       # one store, many workers (conf/launcher/)
 #   taskpose-sweep refine=true refine.levels=2 refine.samples_per_cell=4   # a multiscale map
 # Re-running the same command resumes; `store=PATH` picks another store.
 defaults:
@@ -10,11 +11,17 @@ defaults:
   - gripper: 2f85
   - grid: ${task}  # the grid group holds one default grid per task
   - sim: ${task}  # the task's own simulation node: sim/grasp.yaml (MJX), sim/ik.yaml
+  - launcher: local  # local (this process, every local device), ray, slurm (Hydra submitit)
   - override hydra/job_logging: stdout  # log to the terminal, never a file in the cwd
   - _self_
 
-store: maps/${hydra:runtime.choices.task}/${hydra:runtime.choices.object}.zarr
+# One store per task, object and grid: their config names, each with a short hash of its values
+# when they are overridden (cli.config_label), e.g. maps/grasp/cracker_box-quickstart.zarr.
+store: maps/${hydra:runtime.choices.task}/${taskpose_label:object,${hydra:runtime.choices.object},${object}}-${taskpose_label:grid,${hydra:runtime.choices.grid},${grid}}.zarr
 progress: true
+# Seconds to wait for one batch's results (after its compilation) before the sweep stops with
+# an error naming the stalled batch; the chunks finished until then stay saved. null: no limit.
+collect_timeout_s: 600
 
 # Refinement (taskpose_mjx.sim.refine), off unless refine=true (short for refine.enabled=true): the
 # grid as level 0, then `levels` levels of only the uncertain cells (a neighbour with another code,
@@ -40,7 +47,7 @@ sim:
     n: 0
     seed: 0
     spread: 0.2
-    fields: [object.friction, object.mass, gripper.grip_force]
+    fields: [gripper.pad_friction, object.mass, gripper.grip_force]  # the pads' rubber is what holds
 
 hydra:
   output_subdir: null  # no .hydra/ folder: the store's attributes record the config

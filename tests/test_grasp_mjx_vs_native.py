@@ -1,6 +1,17 @@
-"""MJX (impl=jax, impl=warp) against native MuJoCo on the same cells of the cracker box grasp."""
+"""MJX (impl=jax, impl=warp) against native MuJoCo on stratified cells where outcomes mix.
+
+The cells of `tests/data/agreement/<object>.json` were drawn by `benchmarks/physics.py scan` and
+`select` (native MuJoCo, near the grasp): at least 20 native cells of each of failure, success and
+unstable per object, and a few invalid ones. The tests simulate them again natively (so a physics
+change that empties a class fails loudly instead of weakening the test) and with MJX, and compare
+per-class recall and Cohen's kappa against the design's bar (recall >= 0.9, kappa >= 0.85).
+"""
 
 import dataclasses
+import json
+import os
+import shutil
+from pathlib import Path
 
 import jax
 import jax.numpy as jp
@@ -9,110 +20,163 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.outcomes import Outcome
 from taskpose_mjx.sim import objects, tasks
+from taskpose_mjx.sim.agreement import agreement
 from taskpose_mjx.sim.scenes import grasp as scene
 from taskpose_mjx.sim.tasks import grasp, grasp_mjx, grasp_native
 
-# Cells of every kind: success, both sides of the closing-axis boundary, a turned and a shifted
-# grasp, the 180-degree symmetric grasp, and an invalid pre-grasp.
-CELLS = np.array(
-    [
-        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        [0.02, 0.0, 0.0, 0.0, 0.0, 0.0],
-        [0.0, 0.02, -0.01, 0.0, 0.0, 0.0],
-        [0.0, 0.0, 0.0, 0.2618, 0.0, 0.0],
-        [0.01, 0.0, 0.02, 0.0, 0.0, np.pi],
-        [0.0, 0.0, 0.3, 0.0, 0.0, 0.0],
-    ]
-)
+AGREEMENT = Path(__file__).resolve().parent / "data" / "agreement"
+# The five real meshes: ../shared/ycb beside the checkout, or where TASKPOSE_YCB says (a GPU host).
+YCB = Path(os.environ.get("TASKPOSE_YCB", Path(__file__).resolve().parents[2] / "shared" / "ycb"))
+COACD_CACHE = Path(__file__).resolve().parent / "data" / "coacd"
+# impl=jax compiles for minutes on multi-hull objects on 2 CPU cores: the default suite runs 20 cells
+# per class of the one-hull box and the four-hull mustard bottle, the slow set their whole stored
+# sets (24 per class), the GPU all five real meshes with warp.
+JAX_OBJECTS = ("cracker_box", "mustard_bottle")
+MIN_PER_CLASS = 20
+CLASSES = (Outcome.FAILURE, Outcome.SUCCESS, Outcome.UNSTABLE)
 
 
-def _cfg(**sim) -> grasp.GraspConfig:
-    cfg = grasp.default_config("cracker_box")
+def _cfg(name: str, real: bool = False, **sim) -> grasp.GraspConfig:
+    cfg = grasp.default_config(name)
+    if real:
+        mesh = YCB / objects.YCB_IDS[name] / "textured.obj"
+        if not mesh.exists():
+            pytest.skip(f"{mesh} is missing (the real YCB meshes live in ../shared/ycb/)")
+        cfg = dataclasses.replace(cfg, object=dataclasses.replace(cfg.object, mesh=str(mesh)))
     return dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, **sim))
 
 
-def _native(cfg, errors):
+def _cells(name: str, real: bool = False) -> np.ndarray:
+    path = AGREEMENT / f"{name}{'_real' if real else ''}.json"
+    return np.asarray(json.loads(path.read_text())["errors"], float)
+
+
+def _native(cfg: grasp.GraspConfig, errors: np.ndarray) -> np.ndarray:
+    return _native_measures(cfg, errors)[0]
+
+
+def _native_measures(cfg: grasp.GraspConfig, errors: np.ndarray):
     obj = objects.load_object(cfg.object)
     m = scene.build_model(obj, cfg.gripper, cfg.sim)
     p = grasp_native.native_params(cfg, m, obj.T_og)
     poses = grasp_native.tool_poses(errors, p)
     d = mujoco.MjData(m)
     ms = [grasp_native.measure(m, d, *(a[i] for a in poses), p) for i in range(len(errors))]
-    return np.array([grasp.classify(x, cfg.task, np) for x in ms]), ms
+    return np.array([grasp.classify(x, cfg.task, np) for x in ms], np.uint8), ms
 
 
-def _confusion(native, other) -> np.ndarray:
-    """Rows: native code 1..4; columns: the other implementation's."""
-    c = np.zeros((4, 4), int)
-    np.add.at(c, (native - 1, other - 1), 1)
-    return c
+def test_agreement_statistics_against_hand_counts():
+    native = np.array([1] * 10 + [2] * 10 + [3] * 10)
+    other = native.copy()
+    other[0], other[10:12] = 2, 3  # one failure read as success, two successes as unstable
+    a = agreement(native, other)
+    assert a["recall"] == {1: 0.9, 2: 0.8, 3: 1.0}
+    # observed 27/30; chance (9*10 + 9*10 + 12*10) / 900 = 1/3 -> kappa = (0.9 - 1/3) / (2/3)
+    assert a["kappa"] == pytest.approx(0.85)
+    assert agreement(native, np.ones(30, int))["kappa"] == pytest.approx(0.0)
 
 
-def test_jax_matches_native_codes_and_measures():
-    cfg = _cfg(impl="jax")
-    want, ms = _native(cfg, CELLS)
-    np.testing.assert_array_equal(np.unique(want), [1, 2, 4])  # the cells cover three outcomes
+def _check(native: np.ndarray, got: np.ndarray, label: str) -> None:
+    a = agreement(native, got)
+    print(f"\n{label}: recall {a['recall']}, kappa {a['kappa']:.3f}")
+    print("rows native 1..4, columns MJX 1..4\n", a["confusion"])
+    counts = np.bincount(native, minlength=5)
+    assert all(counts[k] >= MIN_PER_CLASS for k in CLASSES), (
+        f"{label}: the stored cells no longer hold {MIN_PER_CLASS} native cells of each class "
+        f"({counts[1:].tolist()}); rerun benchmarks/physics.py scan and select"
+    )
+    assert min(a["recall"].values()) >= 0.9 and a["kappa"] >= 0.85, a
+
+
+def _small_set(cfg: grasp.GraspConfig, name: str):
+    """The first `MIN_PER_CLASS` stored cells of each class as native MuJoCo simulates them now,
+    with their native measures (a physics change that empties a class fails here, loudly)."""
+    errors = _cells(name)
+    codes, ms = _native_measures(cfg, errors)
+    counts = np.bincount(codes, minlength=5)
+    assert all(counts[k] >= MIN_PER_CLASS for k in CLASSES), (
+        f"{name}: the stored cells no longer hold {MIN_PER_CLASS} native cells of each class "
+        f"({counts[1:].tolist()}); rerun benchmarks/physics.py scan and select"
+    )
+    take = np.concatenate([np.flatnonzero(codes == k)[:MIN_PER_CLASS] for k in CLASSES])
+    return errors[take], codes[take], [ms[i] for i in take]
+
+
+# One compilation per object: about 1 min for the one-hull box, 2-3 min for the four-hull bottle
+# on two idle cores, then 60 cells of 738 steps.
+@pytest.mark.parametrize(
+    "name",
+    [
+        "cracker_box",
+        pytest.param(
+            "mustard_bottle",
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="MJX jax presses the bottle's shoulder about 20 % harder than native "
+                "MuJoCo and trips the protective stop where native does not (docs/physics.md)",
+            ),
+        ),
+    ],
+)
+def test_jax_agrees_with_native_on_small_stratified_sets(name):
+    """20 native cells of each of failure, success and unstable: per-class recall >= 0.9 and
+    kappa >= 0.85; on the cells both call a success, the object's rise and the pad forces agree."""
+    cfg = _cfg(name, impl="jax")
+    errors, want, ms = _small_set(cfg, name)
     obj = objects.load_object(cfg.object)
     m = scene.build_model(obj, cfg.gripper, cfg.sim)
-    params = grasp_mjx.device_params(grasp.rollout_params(cfg, m, obj.T_og, "jax", len(CELLS)))
-    mx = mjx.put_model(m, impl="jax")
+    params = grasp_mjx.device_params(grasp.rollout_params(cfg, m, obj.T_og, "jax", len(errors)))
     got = jax.jit(jax.vmap(grasp_mjx.measure, in_axes=(None, 0, None)))(
-        mx, jp.asarray(CELLS, jp.float32), params
+        mjx.put_model(m, impl="jax"), jp.asarray(errors, jp.float32), params
     )
-    codes = np.asarray(jax.vmap(lambda ms: grasp.classify(ms, cfg.task, jp))(got))
-    np.testing.assert_array_equal(codes, want)
-    lifted = want == Outcome.SUCCESS
-    rise_native = np.array([x.rise for x in ms])
-    np.testing.assert_allclose(np.asarray(got.rise)[lifted], rise_native[lifted], atol=3e-3)
-    touch_native = np.array([x.touch for x in ms])
-    np.testing.assert_allclose(np.asarray(got.touch)[lifted], touch_native[lifted], rtol=0.05)
+    codes = np.asarray(jax.vmap(lambda x: grasp.classify(x, cfg.task, jp))(got))
+    both = (want == Outcome.SUCCESS) & (codes == Outcome.SUCCESS)
+    assert both.sum() >= MIN_PER_CLASS // 2
+    rise = np.array([x.rise for x in ms])
+    np.testing.assert_allclose(np.asarray(got.rise)[both], rise[both], atol=3e-3)
+    touch = np.array([x.touch for x in ms])
+    np.testing.assert_allclose(np.asarray(got.touch)[both], touch[both], rtol=0.05)
+    _check(want, codes, f"{name} jax, {len(errors)} cells")
 
 
-# One MJX compilation at batch 4: 111 s at load 12 (about 80 s idle).
-def test_simulate_mjx_matches_its_rollout():
-    """`tasks.simulate` pads and batches without changing the outcomes."""
-    codes = tasks.simulate(_cfg(impl="jax", batch_size=4), CELLS)
-    assert codes.dtype == np.uint8
-    np.testing.assert_array_equal(codes, _native(_cfg(), CELLS)[0])
+@pytest.mark.slow
+@pytest.mark.parametrize("name", JAX_OBJECTS)
+def test_jax_agrees_with_native_on_stratified_cells(name):
+    errors = _cells(name)
+    native = _native(_cfg(name), errors)
+    got = tasks.simulate(_cfg(name, impl="jax", batch_size=len(errors)), errors)
+    _check(native, got, f"{name} jax")
 
 
-def _mixed_cells(n: int = 200, seed: int = 1) -> np.ndarray:
-    """Cells within 3 cm and 15 degrees of the grasp, where outcomes mix (random default-grid
-    cells are nearly all failures: agreeing on them shows little)."""
-    grid = ErrorGrid(
-        t_limits=[0.03] * 3, t_step=0.01, r_limits=[np.radians(15)] * 3, r_step=np.radians(7.5)
-    )
-    return grid.errors(np.random.default_rng(seed).choice(grid.size, n, replace=False))
+@pytest.mark.slow
+def test_simulate_mjx_pads_and_batches_without_changing_outcomes():
+    errors = _cells("cracker_box")[::8]
+    one = tasks.simulate(_cfg("cracker_box", impl="jax", batch_size=len(errors)), errors)
+    padded = tasks.simulate(_cfg("cracker_box", impl="jax", batch_size=4), errors)
+    assert padded.dtype == np.uint8
+    np.testing.assert_array_equal(padded, one)
 
 
-def test_jax_agrees_with_native_near_the_grasp():
-    """Where outcomes mix, the cells jax gets wrong are knife-edge: a pad landing on the box's top
-    edge, or an in-hand turn within a degree of the threshold."""
-    errors = _mixed_cells()
-    want = _native(_cfg(), errors)[0]
-    got = tasks.simulate(_cfg(impl="jax", batch_size=200), errors)
-    print("rows native 1..4, columns jax 1..4\n", _confusion(want, got))
-    assert len(np.unique(want)) >= 3 and np.mean(got == want) >= 0.95
-
-
-@pytest.mark.slow  # warp's kernels build on the CPU for minutes
+@pytest.mark.slow
+@pytest.mark.gpu  # a warp test, though it runs on the CPU
 def test_warp_on_cpu_matches_native_on_a_few_cells():
     pytest.importorskip("mujoco_warp")
-    cells = CELLS[[0, 1, 5]]
-    got = tasks.simulate(_cfg(impl="warp", batch_size=3), cells)
-    np.testing.assert_array_equal(got, _native(_cfg(), cells)[0])
+    cells = _cells("cracker_box")[::16]
+    got = tasks.simulate(_cfg("cracker_box", impl="warp", batch_size=len(cells)), cells)
+    np.testing.assert_array_equal(got, _native(_cfg("cracker_box"), cells))
 
 
 @pytest.mark.gpu
-def test_warp_agrees_with_native_near_the_grasp():
+@pytest.mark.parametrize("name", objects.PROCEDURAL_OBJECTS)
+def test_warp_agrees_with_native_on_real_meshes(name, tmp_path, monkeypatch):
     pytest.importorskip("mujoco_warp")
     if jax.default_backend() != "gpu":
         pytest.skip("needs an NVIDIA GPU")
-    errors = _mixed_cells()
-    want = _native(_cfg(), errors)[0]
-    got = tasks.simulate(_cfg(impl="warp", batch_size=200), errors)
-    print("rows native 1..4, columns warp 1..4\n", _confusion(want, got))
-    assert len(np.unique(want)) >= 3 and np.mean(got == want) >= 0.95
+    shutil.copytree(COACD_CACHE, tmp_path / "coacd")
+    monkeypatch.setenv("TASKPOSE_CACHE", str(tmp_path / "coacd"))
+    errors = _cells(name, real=True)
+    native = _native(_cfg(name, real=True), errors)
+    got = tasks.simulate(_cfg(name, real=True, impl="warp", batch_size=len(errors)), errors)
+    _check(native, got, f"{name} (real) warp")

@@ -4,6 +4,7 @@ import dataclasses
 import hashlib
 import importlib.resources
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -189,8 +190,8 @@ def test_default_grasp_is_top_down_near_the_top(models, name):
     T = m.T_og
     np.testing.assert_allclose(T, objects.default_config(name).grasp.matrix())
     np.testing.assert_allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-12)
-    # Tool z points down; the bowl's rim grasp leans 15 deg to lie flat on its sloping wall.
-    tilt = {"bowl": 15.0}.get(name, 0.0)
+    # Tool z points down; the bowl's rim grasp leans 30 deg (conf/object/bowl.yaml says why).
+    tilt = {"bowl": 30.0}.get(name, 0.0)
     assert np.degrees(np.arccos(-T[2, 2])) == pytest.approx(tilt, abs=1e-9)
     depth = m.extents[2] - T[2, 3]
     assert 0.010 <= depth <= 0.040, "pads (about 38 mm long) hold the top part"
@@ -215,10 +216,15 @@ def test_solid_grasp_closes_across_thinnest_side(models, name):
 
 @pytest.mark.parametrize("name", ["bowl", "mug"])
 def test_rim_grasp_straddles_the_wall(models, name):
-    """The TCP lies inside a wall hull, and the closing axis is radial."""
+    """The wall lies between the open pads, within 5 mm of the TCP along the closing axis (the
+    pads straddle it), and the closing axis is radial."""
     m = models[name]
     tcp = m.T_og[:3, 3]
-    assert any(_inside(tcp[None], h)[0] for h in m.hulls[1:])
+    s = np.linspace(-STROKE / 2, STROKE / 2, 171)  # every 0.5 mm between the open pads
+    line = tcp + s[:, None] * m.T_og[:3, 1]
+    inside = np.any([_inside(line, h) for h in m.hulls[1:]], axis=0)
+    assert inside.any() and not inside[0] and not inside[-1]
+    assert np.abs(s[inside]).min() <= 0.005
     axis_x = -0.0123 if name == "mug" else 0.0
     radial = (tcp - [axis_x, 0.0, tcp[2]]) / np.linalg.norm(tcp[:2] - [axis_x, 0.0])
     closing = m.T_og[:3, 1]
@@ -443,3 +449,32 @@ def test_stand_in_rests_upright_in_native_mujoco(models, name):
     tilt = 2 * np.degrees(np.arccos(min(1.0, abs(data.qpos[3]))))
     assert tilt < 1.0
     assert model.body_mass[1] == pytest.approx(m.mass)
+
+
+def test_coacd_says_what_it_decomposes_and_where_it_caches_then_beats(
+    tmp_path, monkeypatch, capsys
+):
+    from taskpose_mjx.sim.objects import coacd as hull_cache
+
+    mesh = _l_prism(tmp_path / "l.obj")
+    cache = tmp_path / "cache"
+    real = hull_cache.decompose
+
+    def slow(*args):
+        time.sleep(0.35)  # long enough for a few beats at the interval below
+        return real(*args)
+
+    monkeypatch.setattr(hull_cache, "HEARTBEAT_S", 0.1)
+    monkeypatch.setattr(hull_cache, "decompose", slow)
+    obj = objects.load_object(_l_config(mesh), cache_dir=cache)
+    lines = capsys.readouterr().err.splitlines()
+    key = hull_cache.cache_key(obj.mesh_hash, _l_config(mesh))
+    first = lines[0]
+    assert first.startswith("taskpose_mjx: decomposing ") and str(mesh) in first
+    assert "threshold=" in first and "max_hulls=4" in first and "TASKPOSE_CACHE" in first
+    assert str(cache / f"{key}.npz") in first
+    beats = [line for line in lines if "CoACD still decomposing" in line]
+    assert len(beats) >= 2, lines
+    assert lines[-1].startswith(f"taskpose_mjx: CoACD: {len(obj.hulls)} hulls of ")
+    objects.load_object(_l_config(mesh), cache_dir=cache)  # cached: not a word
+    assert capsys.readouterr().err == ""

@@ -4,7 +4,8 @@ Every task's simulator is one of two kinds, both following the `Simulator` proto
 runner, the experiments and the benchmarks talk to:
 
 - `VmapSimulator`: `jax.jit(jax.vmap(cell))` of a pure, unbatched `cell(model, error) -> code`
-  over fixed batches on JAX's default device (the MJX grasp rollout, the IK task's kinematics).
+  over fixed batches, each batch split over every local JAX device along a 1-D mesh (the MJX
+  grasp rollout, the IK task's kinematics). One device is the same code path with a mesh of one.
 - `PoolSimulator`: a process pool whose workers build their state once (`init(*args)`) and then
   simulate chunks of cells (`run(state, chunk) -> codes`) (the native MuJoCo grasp).
 
@@ -22,12 +23,44 @@ import functools
 import math
 import multiprocessing
 import os
-from collections.abc import Callable
+import signal
+from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
 
 Thunk = Callable[[], np.ndarray]
+
+# On the CPU, jaxlib 0.10.0 to 0.11.0 splits a batched LAPACK call whose estimated work reaches
+# this many flops into chunks, schedules them on XLA:CPU's intra-op thread pool and blocks the
+# calling thread until they are done (`ParallelBatchMap` in jaxlib/cpu/lapack_kernels.cc). The
+# calling thread is a worker of that same pool, and each MJX step factorises the mass matrix, the
+# Newton Hessian and the implicit integrator's matrix with batched Cholesky calls, which XLA runs
+# concurrently: once every worker (two on a 2-core machine) waits in such a call, no thread is left
+# to run the chunks and the batch never finishes, with no CPU in use. A call below the threshold
+# runs inline and cannot wait. jaxlib estimates a Cholesky factorisation at n**3 / 3 flops; later
+# jaxlib builds run every call inline (jax commit 859992407d), where the slicing below is harmless.
+_LAPACK_INLINE_FLOPS = 200_000
+
+
+def lapack_inline_batch(nv: int) -> int | None:
+    """The largest vmapped batch whose (nv, nv) Cholesky factorisations jaxlib runs inline on the CPU.
+
+    Args:
+        nv: the size of the factorised matrices (a MuJoCo model's degrees of freedom).
+
+    Returns:
+        The batch size, or None when any batch runs inline (a matrix too small for jaxlib's cost
+        estimate to count).
+    """
+    flops = nv**3 // 3
+    return -(-_LAPACK_INLINE_FLOPS // flops) if flops else None
+
+
+def slices(batch_size: int, limit: int | None) -> tuple[int, int]:
+    """(count, size) of the equal slices, each at most `limit` (None: no limit), a batch runs as."""
+    count = 1 if limit is None else -(-batch_size // limit)
+    return count, -(-batch_size // count)
 
 
 class Simulator(Protocol):
@@ -38,11 +71,14 @@ class Simulator(Protocol):
         steps_per_cell: physics steps (or solver iterations) one cell costs, for env-steps/s.
         config: the task config simulated, every run-time choice resolved (e.g. the MJX
             implementation); the store's config hash covers it.
+        device: what it runs on, in words (e.g. "NVIDIA H100 80GB HBM3 (70.1 GiB free)",
+            "16 CPU workers"), for the sweep's start line.
     """
 
     batch_size: int
     steps_per_cell: int
     config: Any
+    device: str
 
     def dispatch(self, errors: np.ndarray) -> Thunk:
         """Starts simulating (batch_size, 6) float errors; the thunk blocks and gives uint8 codes."""
@@ -114,8 +150,44 @@ class _Batches:
         pass
 
 
+BATCH_AXIS = "batch"
+PLACEMENTS = ("mesh", "per_device")
+
+
+def local_mesh(devices: Sequence[Any] | None = None) -> Any:
+    """A 1-D `jax.sharding.Mesh` over the batch axis of `devices` (default: every local device).
+
+    `CUDA_VISIBLE_DEVICES` (or XLA's host device count on the CPU) decides which devices a process
+    sees; a mesh of one device is the single-device case, not a separate path.
+    """
+    import jax
+
+    devices = list(jax.local_devices() if devices is None else devices)
+    return jax.sharding.Mesh(np.array(devices), (BATCH_AXIS,))
+
+
+def device_batch(batch_size: int, devices: int) -> int:
+    """The batch rounded up to a whole number of errors per device (padding costs a few cells)."""
+    return math.ceil(int(batch_size) / devices) * devices
+
+
 class VmapSimulator(_Batches):
-    """`jax.jit(jax.vmap(cell, in_axes=(None, 0)))` over fixed batches on the default device.
+    """`jax.jit(jax.vmap(cell, in_axes=(None, 0)))` over fixed batches on every local device.
+
+    Each batch is split along a 1-D device mesh (`local_mesh`): the model is replicated, the
+    errors are sharded, and every device runs the vmapped cell on its slice. `placement` says
+    how the slices reach the devices:
+
+    - `mesh`: one `jax.shard_map` call over the mesh; XLA places the slices and runs the
+      devices together. Inside `shard_map` every device runs its own local program, so a
+      custom call that XLA cannot partition (MuJoCo Warp's kernels) needs no sharding rule.
+    - `per_device`: one jitted call per device, fed round-robin with consecutive slices of
+      the batch, each on its own copy of the model; the fallback for a cell that cannot run
+      inside `shard_map`. JAX compiles it once per device (an executable is bound to its
+      device): four CPU devices took four times the mesh's compile time.
+
+    Both give the same codes as one device: each cell's computation does not depend on its
+    neighbours in the batch.
 
     Args:
         cell: pure and unbatched, `cell(model, error) -> code` with a (6,) float32 error and a
@@ -126,6 +198,22 @@ class VmapSimulator(_Batches):
         steps_per_cell: physics steps (or solver iterations) per cell.
         config: the task config, every choice resolved.
         metadata: JSON-safe store attributes.
+        slice_limit: the most cells one vmapped call may hold on a device (None: no limit). A
+            larger per-device batch runs as equal slices under the limit, one after another
+            inside the same jitted call (`lax.map` of the vmapped cell), padded by repeating its
+            first error and cut back: MJX jax on the CPU passes `lapack_inline_batch(m.nv)` (see
+            `_LAPACK_INLINE_FLOPS`).
+        devices: the devices to split each batch over; by default every local device.
+        placement: `mesh` or `per_device` (above).
+
+    Attributes:
+        batch_size: `batch_size` rounded up to a multiple of the device count.
+        mesh: the device mesh.
+        slices: how many slices each device's share of a batch runs as (1: one vmapped call).
+        slice_size: the cells of each slice.
+
+    Raises:
+        ValueError: on an unknown placement.
     """
 
     def __init__(
@@ -137,27 +225,112 @@ class VmapSimulator(_Batches):
         steps_per_cell: int,
         config: Any,
         metadata: dict,
+        slice_limit: int | None = None,
+        devices: Sequence[Any] | None = None,
+        placement: str = "mesh",
     ):
-        super().__init__(batch_size, steps_per_cell, config, metadata)
-        self._model = model
-        self._cells = _batched(cell)
+        import jax  # here, not at the top: pool workers import this module
+        from jax.sharding import NamedSharding, PartitionSpec
+
+        if placement not in PLACEMENTS:
+            raise ValueError(f"placement must be one of {PLACEMENTS}, got {placement!r}")
+        self.mesh = local_mesh(devices)
+        n = self.mesh.size
+        super().__init__(device_batch(batch_size, n), steps_per_cell, config, metadata)
+        self.placement = placement
+        self.device = _device_name()
+        per_device = self.batch_size // n
+        self.slices, self.slice_size = slices(per_device, slice_limit)
+        local = (cell, self.slices, self.slice_size, per_device)
+        if placement == "mesh":
+            self._sharding = NamedSharding(self.mesh, PartitionSpec(BATCH_AXIS))
+            self._models = [jax.device_put(model, NamedSharding(self.mesh, PartitionSpec()))]
+            self._cells = _sharded(*local, self.mesh)
+        else:
+            self._models = [jax.device_put(model, d) for d in self.mesh.devices.flat]
+            self._cells = _batched(*local)
 
     def dispatch(self, errors: np.ndarray) -> Thunk:
-        """Starts (batch_size, 6) errors on the device; the thunk blocks and gives uint8 codes."""
-        import jax.numpy as jp
+        """Starts (batch_size, 6) errors on the devices; the thunk blocks and gives uint8 codes."""
+        import jax
 
-        errors = check_batch(errors, self.batch_size)
-        codes = self._cells(self._model, jp.asarray(errors, jp.float32))
-        return lambda: np.asarray(codes, np.uint8)
+        errors = np.asarray(check_batch(errors, self.batch_size), np.float32)
+        if self.placement == "mesh":
+            codes = [self._cells(self._models[0], jax.device_put(errors, self._sharding))]
+        else:
+            # Every device's call is started before any result is awaited.
+            parts = np.split(errors, len(self._models))
+            codes = [
+                self._cells(m, jax.device_put(part, m_device))
+                for m, part, m_device in zip(
+                    self._models, parts, self.mesh.devices.flat, strict=True
+                )
+            ]
+        return lambda: np.concatenate([np.asarray(c, np.uint8) for c in codes])
+
+
+def _device_name() -> str:
+    import jax
+
+    device = jax.devices()[0]
+    if device.platform == "cpu":
+        return f"the CPU ({os.cpu_count()} cores)"
+    stats = device.memory_stats() or {}
+    if "bytes_limit" in stats:
+        free = (stats["bytes_limit"] - stats.get("bytes_in_use", 0)) / 2**30
+        return f"{device.device_kind} ({free:.1f} GiB free)"
+    return device.device_kind
+
+
+def _local(
+    cell: Callable[[Any, Any], Any], count: int, size: int, batch_size: int
+) -> Callable[[Any, Any], Any]:
+    """The vmapped cell over `batch_size` errors, run as `count` slices of `size` (not jitted)."""
+    import jax  # here, not at the top: pool workers import this module
+    import jax.numpy as jp
+
+    cells = jax.vmap(cell, in_axes=(None, 0))
+    if count == 1:
+        return cells
+
+    def sliced(model: Any, errors: jax.Array) -> jax.Array:
+        extra = count * size - batch_size  # fewer than `count`: repeats of the first error
+        errors = jp.concatenate([errors, jp.broadcast_to(errors[:1], (extra, errors.shape[1]))])
+        codes = jax.lax.map(lambda e: cells(model, e), errors.reshape(count, size, -1))
+        return codes.reshape(-1)[:batch_size]
+
+    return sliced
 
 
 @functools.cache
-def _batched(cell: Callable[[Any, Any], Any]) -> Callable[[Any, Any], Any]:
-    # One jitted function per cell function: simulators of the same task (other objects, other
-    # draws) reuse its compilations wherever their models' static fields agree.
-    import jax  # here, not at the top: pool workers import this module
+def _batched(
+    cell: Callable[[Any, Any], Any], count: int, size: int, batch_size: int
+) -> Callable[[Any, Any], Any]:
+    # One jitted function per cell function and slicing: simulators of the same task (other
+    # objects, other draws) reuse its compilations wherever their models' static fields agree.
+    import jax
 
-    return jax.jit(jax.vmap(cell, in_axes=(None, 0)))
+    return jax.jit(_local(cell, count, size, batch_size))
+
+
+@functools.cache
+def _sharded(
+    cell: Callable[[Any, Any], Any], count: int, size: int, batch_size: int, mesh: Any
+) -> Callable[[Any, Any], Any]:
+    # The (sliced) vmapped cell on each device's share of the batch; the model replicated. The
+    # varying-axis check is off: MuJoCo Warp's FFI calls return values without varying-axis types,
+    # which the check refuses inside the rollout's scan (google-deepmind/mujoco#3426), and the
+    # cell never mixes cells of the batch, so there is nothing for it to find.
+    import jax
+    from jax.sharding import PartitionSpec
+
+    local = _local(cell, count, size, batch_size)
+    spec = PartitionSpec(BATCH_AXIS)
+    return jax.jit(
+        jax.shard_map(
+            local, mesh=mesh, in_specs=(PartitionSpec(), spec), out_specs=spec, check_vma=False
+        )
+    )
 
 
 _WORKER_STATE: Any = None  # what `init` built in this pool process
@@ -165,6 +338,9 @@ _WORKER_STATE: Any = None  # what `init` built in this pool process
 
 def _start_worker(init: Callable[..., Any], args: tuple) -> None:
     global _WORKER_STATE
+    # Ctrl-C reaches the whole process group; the parent handles it (saves, reports, closes the
+    # pool), a worker dying of it would only add a traceback per worker.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _WORKER_STATE = init(*args)
 
 
@@ -205,6 +381,8 @@ class PoolSimulator(_Batches):
     ):
         super().__init__(batch_size, steps_per_cell, config, metadata)
         self.workers = int(workers) or os.cpu_count() or 1
+        plural = "s" if self.workers != 1 else ""
+        self.device = f"{self.workers} CPU worker{plural} ({os.cpu_count()} cores)"
         self._run = run
         self._prepare = prepare if prepare is not None else (lambda errors: (errors,))
         # spawn, not fork: the parent may have JAX's threads running.
@@ -232,4 +410,4 @@ class PoolSimulator(_Batches):
         return self._pool.submit(fn, *args)
 
     def close(self) -> None:
-        self._pool.shutdown()
+        self._pool.shutdown(cancel_futures=True)

@@ -18,11 +18,12 @@ class Gripper:
         stroke: distance between the pads' inner faces when open (m); each finger travels half.
         pad_width: width of a pad across the closing direction (m).
         hand_body: the free body whose frame is the tool (TCP) frame.
-        wrist_body: the mocap body the hand follows.
-        weld: the equality that pulls the hand to the wrist.
+        wrist_body: the mocap body (the arm's commanded pose) the wrist servos hold the hand to.
         tcp_site: the site at the tool origin.
         pad_sensors: the two pads' touch sensors.
-        finger_actuators: the two finger servos.
+        pad_geoms: the pads' colliding geoms (rubber bumps), paired explicitly with the object.
+        grip_actuator: the servo on the coupled fingers' closure (the gap between the pads).
+        arm_actuators: the six wrist servos: x, y, z forces, then rx, ry, rz torques, tool frame.
     """
 
     name: str
@@ -31,10 +32,11 @@ class Gripper:
     pad_width: float
     hand_body: str = "hand"
     wrist_body: str = "wrist"
-    weld: str = "wrist"
     tcp_site: str = "tcp"
     pad_sensors: tuple[str, str] = ("left_pad", "right_pad")
-    finger_actuators: tuple[str, str] = ("left", "right")
+    pad_geoms: tuple[str, ...] = tuple(f"{s}_bump_{i}" for s in ("left", "right") for i in range(4))
+    grip_actuator: str = "grip"
+    arm_actuators: tuple[str, ...] = ("arm_x", "arm_y", "arm_z", "arm_rx", "arm_ry", "arm_rz")
 
     @property
     def travel(self) -> float:

@@ -1,11 +1,13 @@
 """Scene assembly: a table plane, one object resting at the origin, the 2F-85-class gripper.
 
-The gripper is a package asset (`grippers.py` names it and its elements); the table and the object
-are added to it with `mujoco.MjSpec`, so no file is written and no asset is downloaded. Collision bits keep the pairs
-few: the table (bit 1) touches the object and the gripper, the object (bit 2) touches the table and the
-gripper, the gripper (bit 4) never touches itself.
+The gripper and the wrist that carries it are a package asset (`grippers.py` names it and its
+elements); the table and the object are added to it with `mujoco.MjSpec`, so no file is written and
+no asset is downloaded. Collision bits keep the pairs few: the table (bit 1) touches the object and
+the gripper, the object (bit 2) touches the table and the palm (bit 4), and the pads (bit 8) touch
+the object only through explicit contact pairs with the rubber's friction (docs/physics.md).
 """
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -19,14 +21,14 @@ from taskpose_mjx.sim.scenes import element_id
 OBJECT_BODY = "object"
 
 _TABLE_BITS = (1, 0)
-_OBJECT_BITS = (2, 1 | 4)
+_OBJECT_BITS = (2, 1 | 4)  # touches the table and the palm; the pads only through pairs
 _SOLVERS = {"newton": mujoco.mjtSolver.mjSOL_NEWTON, "cg": mujoco.mjtSolver.mjSOL_CG}
 _CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}
 _INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
     "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
 }
-_BACKENDS = ("mjx", "native")
+_BACKENDS = ("auto", "mjx", "native")
 _IMPLS = ("auto", "jax", "warp")
 
 
@@ -43,31 +45,77 @@ class SceneObject(Protocol):
 
 @dataclass(frozen=True)
 class GripperConfig:
-    """The parallel-jaw gripper.
+    """The parallel-jaw gripper and the arm's wrist that carries it.
+
+    The wrist holds the hand (`assets/gripper_2f85.xml`) to the arm's commanded pose (a mocap body)
+    with six position servos in the commanded tool frame. Its figures are a UR5e's: the force and torque limits and the
+    protective stop follow the UR e-Series safety system and the UR5e's tool force/torque sensor
+    (docs/physics.md gives each source); the stiffness is a choice, stiff enough that a 1 kg object
+    held 10 cm off the tool axis turns the hand by less than 0.5 degrees.
 
     Attributes:
         name: which gripper, a key of `grippers.GRIPPERS`.
-        grip_force: force limit of each finger's servo (N). The 2F-85 grips with 20-235 N; 40 N
-            holds the heaviest default object (0.41 kg) with a safety factor of about 5 at friction
-            0.5 while keeping the pads' penetration, and so the solver's work, small.
-        kp: position gain of the finger servos (N/m); high enough that the force limit, not the gain,
-            sets the grip once a pad touches.
-        weld_timeconst: time constant (s) of the weld that pulls the hand to the wrist target.
+        grip_force: force each pad presses with once closed (N), the limit of the grip servo. The
+            2F-85 grips with 20-235 N; see docs/physics.md for why 60 N.
+        grip_kp: position gain of the grip servo (N per m of pad closure); high enough that the
+            force limit, not the gain, sets the grip once the pads touch.
+        grip_kv: its damping (N s/m), near critical for the fingers, so that they do not
+            overshoot the closing speed.
+        close_speed: speed (m/s) at which the gap between the pads closes; the 2F-85 closes at
+            20-150 mm/s.
+        pad_friction: sliding friction of the rubber pads on any object (explicit contact pairs).
+        arm_kp: translational stiffness of the wrist servos (N/m).
+        arm_kv: translational damping of the wrist servos (N s/m), near critical for `arm_kp` and
+            the hand's 2.9 kg (the hand and 2 kg of the arm's reflected mass).
+        arm_kp_rot: rotational stiffness of the wrist servos (N m/rad).
+        arm_kv_rot: rotational damping (N m s/rad), near critical for the hand's 0.027 kg m^2 about the tool.
+        arm_force: force limit of each translational wrist servo (N): what the arm can push with.
+        arm_torque: torque limit of each rotational wrist servo (N m).
+        stop_force: protective stop: a wrist force above this (N) before the fingers have closed
+            stops the arm where it is and ends the cell as a failure.
+        stop_torque: the same for the wrist torque (N m).
+        stop_filter: time constant (s) of a first-order low-pass filter on the wrist force and
+            torque that the stop reads; 0, the default, reads each step's load. Studied and not
+            adopted (docs/physics.md): 20 ms did not bring MJX jax and native MuJoCo closer, and
+            the later stop let a pad on a box top press 159 N, beyond the arm's 150 N.
     """
 
     name: str = "2f85"
-    grip_force: float = 40.0
-    kp: float = 2000.0
-    weld_timeconst: float = 0.02
+    grip_force: float = 60.0
+    grip_kp: float = 5000.0
+    grip_kv: float = 30.0
+    close_speed: float = 0.15
+    pad_friction: float = 1.0
+    arm_kp: float = 30000.0
+    arm_kv: float = 600.0
+    arm_kp_rot: float = 300.0
+    arm_kv_rot: float = 5.0
+    arm_force: float = 150.0
+    arm_torque: float = 10.0
+    stop_force: float = 100.0
+    stop_torque: float = 6.0
+    stop_filter: float = 0.0
 
     def __post_init__(self):
         if self.name not in grippers.GRIPPERS:
             raise ValueError(
                 f"gripper.name must be one of {list(grippers.GRIPPERS)}, got {self.name!r}"
             )
-        for field in ("grip_force", "kp", "weld_timeconst"):
-            if not getattr(self, field) > 0:
-                raise ValueError(f"gripper.{field} must be positive, got {getattr(self, field)}")
+        for f in dataclasses.fields(self):
+            if f.name not in ("name", "stop_filter") and not getattr(self, f.name) > 0:
+                raise ValueError(f"gripper.{f.name} must be positive, got {getattr(self, f.name)}")
+        if not 20.0 <= self.grip_force <= 235.0:
+            raise ValueError(
+                f"gripper.grip_force must lie in the 2F-85's 20-235 N, got {self.grip_force}"
+            )
+        if self.close_speed > 0.15:
+            raise ValueError(
+                f"gripper.close_speed must be at most the 2F-85's 0.15 m/s, got {self.close_speed}"
+            )
+        if not self.stop_filter >= 0:
+            raise ValueError(f"gripper.stop_filter must be >= 0, got {self.stop_filter}")
+        if self.stop_force >= self.arm_force or self.stop_torque >= self.arm_torque:
+            raise ValueError("gripper.stop_force/stop_torque must lie below arm_force/arm_torque")
 
 
 @dataclass(frozen=True)
@@ -75,42 +123,53 @@ class SimConfig:
     """Physics options and how to run them.
 
     Attributes:
-        backend: `mjx` (vmapped JAX) or `native` (MuJoCo C over a process pool).
-        impl: MJX implementation: `auto` (warp on an NVIDIA GPU when mujoco_warp imports, else jax,
-            decided where the simulator is made: `grasp.resolve_config`), `jax` or `warp`.
-        batch_size: errors per device call (MJX) or per pool dispatch (native).
+        backend: `auto` (MJX warp on an NVIDIA GPU with MuJoCo Warp, else native; MJX whenever
+            `impl` names jax or warp), `mjx` (vmapped JAX) or `native` (MuJoCo C over a process
+            pool); decided where the simulator is made (`grasp.resolve_config`, `backends.py`).
+        impl: MJX implementation: `auto` (warp on an NVIDIA GPU when mujoco_warp imports, else jax),
+            `jax` or `warp`.
+        batch_size: errors per device call (MJX) or per pool dispatch (native); 0 lets the
+            simulator choose (from the GPU's free memory, or the pool size).
         workers: native process pool size; 0 means one per CPU core.
         timestep: physics step (s).
         iterations: constraint solver iterations.
-        ls_iterations: line-search iterations.
+        ls_iterations: line-search iterations; with elliptic cones, 8 let native Newton steps
+            diverge where the arm pushes on an object, 20 do not.
+        tolerance: the solver's early-exit tolerance (MuJoCo's default 1e-8); 0 runs every
+            iteration, in every simulator alike.
         solver: `newton` or `cg`.
         cone: friction cone, `pyramidal` or `elliptic`.
         integrator: `implicitfast` or `euler`.
-        table_friction: sliding friction of the table (the object's own friction wins on its
-            contacts, through geom priority).
+        table_friction: sliding friction of the table; it governs the table's contacts with the
+            object (geom priority), as the pads' rubber governs theirs.
         contact_timeconst: solref time constant of the object's contacts (s), the contact softness.
-        impratio: ratio of frictional to normal contact impedance (MuJoCo `opt.impratio`). Above 1
-            the soft friction creeps less under a steady load, so a held object does not slide
-            out of the pads at the friction it has: at 1 the real bleach bottle (1.1 kg) slid
-            13 mm in 0.45 s of lift and hold, at 3 it slides 6 mm. With pyramidal cones, 5 and
-            more made some grasps of the mug and bowl fail, so the default stays at 3.
+        contact_dmin: solimp impedance of the object's contacts at zero penetration ...
+        contact_dmax: ... and at 1 mm; closer to 1, stiffer and less creep under a steady load.
+        impratio: ratio of frictional to normal contact impedance (MuJoCo `opt.impratio`). Higher,
+            the soft friction creeps less under a steady load: with elliptic cones at 10 a held
+            object creeps 0.2-0.7 mm over the 1 s hold (the real bowl and mug 1.3 and 1.7 mm).
+            Pyramidal cones at 50 creep less natively but MJX jax (float32) then loses the grip
+            (docs/physics.md, the creep study).
         naconmax: contacts per environment allocated for impl=warp.
         njmax: constraint rows per environment allocated for impl=warp.
     """
 
-    backend: str = "mjx"
+    backend: str = "auto"
     impl: str = "auto"
-    batch_size: int = 1024
+    batch_size: int = 0
     workers: int = 0
     timestep: float = 0.004
-    iterations: int = 8
-    ls_iterations: int = 8
+    iterations: int = 20
+    ls_iterations: int = 20
+    tolerance: float = 1e-8
     solver: str = "newton"
-    cone: str = "pyramidal"
+    cone: str = "elliptic"
     integrator: str = "implicitfast"
     table_friction: float = 0.5
-    contact_timeconst: float = 0.02
-    impratio: float = 3.0
+    contact_timeconst: float = 0.01
+    contact_dmin: float = 0.9
+    contact_dmax: float = 0.95
+    impratio: float = 10.0
     naconmax: int = 48
     njmax: int = 256
 
@@ -130,11 +189,19 @@ class SimConfig:
         for field in ("timestep", "table_friction", "contact_timeconst", "impratio"):
             if not getattr(self, field) > 0:
                 raise ValueError(f"sim.{field} must be positive, got {getattr(self, field)}")
-        for field in ("batch_size", "iterations", "ls_iterations", "naconmax", "njmax"):
+        if not self.tolerance >= 0:
+            raise ValueError(f"sim.tolerance must be >= 0, got {self.tolerance}")
+        for field in ("iterations", "ls_iterations", "naconmax", "njmax"):
             if int(getattr(self, field)) < 1:
                 raise ValueError(f"sim.{field} must be at least 1, got {getattr(self, field)}")
-        if self.workers < 0:
-            raise ValueError(f"sim.workers must be >= 0, got {self.workers}")
+        for field in ("batch_size", "workers"):
+            if int(getattr(self, field)) < 0:
+                raise ValueError(
+                    f"sim.{field} must be >= 0 (0: automatic), got {getattr(self, field)}"
+                )
+        for field in ("contact_dmin", "contact_dmax"):
+            if not 0.0 < getattr(self, field) < 1.0:
+                raise ValueError(f"sim.{field} must lie in (0, 1), got {getattr(self, field)}")
         if self.contact_timeconst < 2 * self.timestep:
             # MuJoCo silently raises a solref time constant below two steps to two steps.
             raise ValueError("sim.contact_timeconst must be at least twice sim.timestep")
@@ -151,7 +218,8 @@ class SceneIndex:
     tcp_site: int
     wrist_mocap: int
     pad_sensors: tuple[int, int]  # sensordata addresses of the two touch sensors
-    finger_actuators: tuple[int, int]
+    grip_actuator: int
+    arm_actuators: tuple[int, ...]  # the wrist servos: x, y, z slides, then rx, ry, rz hinges
 
 
 def build_spec(
@@ -162,7 +230,7 @@ def build_spec(
     Args:
         obj: the object; its convex hulls become its collision geoms (one mesh geom each), with the
             mass shared out by hull volume.
-        gripper: which gripper, its finger force, gain and weld softness.
+        gripper: which gripper, its grip servo, pad friction and wrist servos.
         sim: physics options.
         visual: also add the object's visual mesh, a light and a floor texture (for rendering).
 
@@ -176,17 +244,19 @@ def build_spec(
     opt.timestep = sim.timestep
     opt.iterations = sim.iterations
     opt.ls_iterations = sim.ls_iterations
+    opt.tolerance = sim.tolerance
     opt.solver = _SOLVERS[sim.solver]
     opt.cone = _CONES[sim.cone]
     opt.integrator = _INTEGRATORS[sim.integrator]
     opt.impratio = sim.impratio
 
-    for name in facts.finger_actuators:
-        act = spec.actuator(name)
-        act.gainprm[0] = gripper.kp
-        act.biasprm[1] = -gripper.kp
-        act.forcerange = [-gripper.grip_force, gripper.grip_force]
-    spec.equality(facts.weld).solref = [gripper.weld_timeconst, 1.0]
+    for act in spec.actuators:
+        if act.name == facts.grip_actuator:
+            _servo(act, gripper.grip_kp, gripper.grip_kv, gripper.grip_force)
+        elif act.name in facts.arm_actuators[:3]:
+            _servo(act, gripper.arm_kp, gripper.arm_kv, gripper.arm_force)
+        elif act.name in facts.arm_actuators[3:]:
+            _servo(act, gripper.arm_kp_rot, gripper.arm_kv_rot, gripper.arm_torque)
 
     world = spec.worldbody
     table = world.add_geom(
@@ -197,6 +267,7 @@ def build_spec(
     )
     table.contype, table.conaffinity = _TABLE_BITS
     table.friction = [sim.table_friction, 0.005, 0.0001]
+    table.priority = 2  # the table's own friction governs its contacts with the object
 
     body = world.add_body(name=OBJECT_BODY)
     body.add_freejoint(name=OBJECT_BODY)
@@ -213,8 +284,22 @@ def build_spec(
         )
         geom.contype, geom.conaffinity = _OBJECT_BITS
         geom.friction = [obj.friction, 0.005, 0.0001]
-        geom.priority = 1  # the object's friction governs its contacts
+        geom.priority = 1  # the object's friction governs its contacts with the palm
         geom.solref = [sim.contact_timeconst, 1.0]
+        geom.solimp = _solimp(sim)
+        # The pads meet the object only here (their collision bits exclude the automatic contact,
+        # which would otherwise double it): rubber on the object.
+        for pad in facts.pad_geoms:
+            spec.add_pair(
+                name=f"{pad}_{i}",
+                geomname1=pad,
+                geomname2=f"hull_{i}",
+                condim=3,
+                friction=[gripper.pad_friction, gripper.pad_friction, 0.005, 0.0001, 0.0001],
+                solref=[sim.contact_timeconst, 1.0],
+                solreffriction=[sim.contact_timeconst, 1.0],
+                solimp=_solimp(sim),
+            )
     if visual:
         _add_visuals(spec, body, obj)
     return spec
@@ -246,8 +331,19 @@ def build_model(
     return build_spec(obj, gripper, sim, visual).compile()
 
 
+def _solimp(sim: SimConfig) -> list[float]:
+    return [sim.contact_dmin, sim.contact_dmax, 0.001, 0.5, 2.0]
+
+
+def _servo(act: mujoco.MjsActuator, kp: float, kv: float, limit: float) -> None:
+    act.gainprm[0] = kp
+    act.biasprm[1], act.biasprm[2] = -kp, -kv
+    act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    act.forcerange = [-limit, limit]
+
+
 def scene_index(m: mujoco.MjModel, gripper: grippers.Gripper) -> SceneIndex:
-    """Looks up the object, hand, tool site, wrist target, touch sensors and finger actuators.
+    """Looks up the object, hand, tool site, wrist target, touch sensors, grip and wrist servos.
 
     Args:
         m: a scene of `build_model`.
@@ -272,35 +368,45 @@ def scene_index(m: mujoco.MjModel, gripper: grippers.Gripper) -> SceneIndex:
             int(m.sensor_adr[element_id(m, mujoco.mjtObj.mjOBJ_SENSOR, s)])
             for s in gripper.pad_sensors
         ),
-        finger_actuators=tuple(
-            element_id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in gripper.finger_actuators
+        grip_actuator=element_id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, gripper.grip_actuator),
+        arm_actuators=tuple(
+            element_id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in gripper.arm_actuators
         ),
     )
 
 
-def gripper_corners(m: mujoco.MjModel, idx: SceneIndex) -> np.ndarray:
-    """Corners (n, 3) of the gripper's colliding boxes in the tool frame, fingers open.
+def gripper_corners(m: mujoco.MjModel, idx: SceneIndex) -> tuple[np.ndarray, np.ndarray]:
+    """The gripper's colliding shapes in the tool frame, fingers open, as points and radii.
 
-    The pre-grasp table check transforms these points by the pre-grasp pose: a box is inside the
-    table exactly when one of its corners is below z = 0.
+    Boxes give their eight corners (radius 0), spheres their centre and radius. The pre-grasp
+    table check transforms the points by the pre-grasp pose: a box is inside the table exactly
+    when one of its corners is below z = 0, a sphere when its centre is less than its radius up.
+
+    Returns:
+        Points (n, 3) and radii (n,).
 
     Raises:
-        ValueError: if a colliding gripper geom is not a box.
+        ValueError: if a colliding gripper geom is neither a box nor a sphere.
     """
     d = mujoco.MjData(m)
     d.qpos[idx.hand_qpos : idx.hand_qpos + 7] = [0, 0, 0, 1, 0, 0, 0]
     mujoco.mj_kinematics(m, d)
     hand = idx.hand_body
     signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, -1).T
-    corners = []
+    points, radii = [], []
     for g in range(m.ngeom):
         if m.geom_contype[g] == 0 or m.body_rootid[m.geom_bodyid[g]] != hand:
             continue
-        if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX:
-            raise ValueError(f"gripper geom {g} collides but is not a box")
-        local = signs * m.geom_size[g]
-        corners.append(d.geom_xpos[g] + local @ d.geom_xmat[g].reshape(3, 3).T)
-    return np.concatenate(corners)
+        if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+            local = signs * m.geom_size[g]
+            points.append(d.geom_xpos[g] + local @ d.geom_xmat[g].reshape(3, 3).T)
+            radii.append(np.zeros(8))
+        elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE:
+            points.append(d.geom_xpos[g][None])
+            radii.append(m.geom_size[g, :1])
+        else:
+            raise ValueError(f"gripper geom {g} collides but is neither a box nor a sphere")
+    return np.concatenate(points), np.concatenate(radii)
 
 
 def settle(m: mujoco.MjModel, idx: SceneIndex, duration: float = 0.5) -> np.ndarray:

@@ -6,13 +6,14 @@ the stepping differs (`mujoco.mj_step` in a Python loop). `make_simulator` runs 
 pool (`boundary.PoolSimulator`), each worker building the scene once. Nothing here imports JAX.
 """
 
+import dataclasses
 from collections.abc import Callable
 
 import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx.sim import boundary, objects
+from taskpose_mjx.sim import backends, boundary, objects
 from taskpose_mjx.sim.scenes.grasp import build_model
 from taskpose_mjx.sim.tasks import grasp
 from taskpose_mjx.sim.tasks.grasp import GraspConfig, RolloutParams
@@ -64,6 +65,16 @@ def rollout(
     return int(grasp.classify(measure(m, d, pos, quat, rot, params, on_step), params.task, np))
 
 
+_DIVERGENCE_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADCTRL,
+    mujoco.mjtWarning.mjWARN_CONTACTFULL,
+    mujoco.mjtWarning.mjWARN_CNSTRFULL,
+)
+
+
 def measure(
     m: mujoco.MjModel,
     d: mujoco.MjData,
@@ -75,6 +86,8 @@ def measure(
 ) -> grasp.Measures:
     """Simulates one grasp from its perturbed tool pose and returns the measures of its outcome.
 
+    The same protocol as `grasp_mjx.measure`, step for step (protective stop included).
+
     Args:
         m: the scene (as for the MJX rollout).
         d: scratch data of `m`; reset here.
@@ -84,7 +97,7 @@ def measure(
         params: `native_params(...)` of the same scene.
         on_step: called as `on_step(k, d)` after each step k (e.g. to render frames).
     """
-    idx, task = params.index, params.task
+    idx, task, gripper = params.index, params.task, params.gripper
     mujoco.mj_resetData(m, d)
     start = grasp.wrist_target(pos, rot, task.pregrasp_offset, 0.0, np)
     h, o = idx.hand_qpos, idx.object_qpos
@@ -92,27 +105,49 @@ def measure(
     d.qpos[o : o + 7] = params.object_qpos
     d.mocap_pos[idx.wrist_mocap], d.mocap_quat[idx.wrist_mocap] = start, quat
     targets = grasp.wrist_target(pos, rot, params.back[:, None], params.lift[:, None], np)
-    fingers = list(idx.finger_actuators)
-    rel_closed = (np.zeros(3), np.eye(3))
-    for k in range(len(targets)):
-        d.mocap_pos[idx.wrist_mocap] = targets[k]
-        d.ctrl[fingers] = params.grip[k]
+    last = len(targets) - 1
+    kc, load, stopped, peak, speed, finite = 0, np.zeros(2), False, 0.0, 0.0, True
+    rel_closed = rel_hold = (np.zeros(3), np.eye(3))
+    for k in range(last + 1):
+        d.mocap_pos[idx.wrist_mocap] = targets[kc]
+        d.ctrl[idx.grip_actuator] = params.grip[kc]
         mujoco.mj_step(m, d)
+        load = grasp.filtered_load(
+            np.stack(grasp.wrist_load(d.actuator_force, idx, np)), load, params.stop_gain
+        )
+        if k <= params.closed_step:
+            stopped |= bool(load[0] > gripper.stop_force or load[1] > gripper.stop_torque)
+            peak = max(peak, float(load[0]))
+        speed = max(speed, float(np.max(np.abs(d.qvel))))
+        finite &= bool(np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)))
         if k == params.closed_step:
             rel_closed = _pose_in_tool(d, idx)
+        if k == params.hold_step:
+            rel_hold = _pose_in_tool(d, idx)
+        if not stopped:
+            kc = min(k + 1, last)
         if on_step is not None:
             on_step(k, d)
-    slip_t, slip_cos = grasp.slip(rel_closed, _pose_in_tool(d, idx), np)
+    rel_end = _pose_in_tool(d, idx)
+    slip_t, slip_cos = grasp.slip(rel_closed, rel_end, np)
+    creep, _ = grasp.slip(rel_hold, rel_end, np)
     # MuJoCo resets the data by itself when the accelerations blow up; count that as divergence.
-    reset = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
+    warned = any(d.warning[w].number > 0 for w in _DIVERGENCE_WARNINGS)
+    r_obj = d.xmat[idx.object_body].reshape(3, 3)
     return grasp.Measures(
-        in_table=grasp.pregrasp_in_table(pos, rot, params.corners, task.pregrasp_offset, np),
-        finite=bool(np.all(np.isfinite(np.concatenate([d.qpos, d.qvel])))) and not reset,
-        speed=np.max(np.abs(d.qvel)),
-        rise=d.xpos[idx.object_body, 2] - params.object_qpos[2],
+        in_table=grasp.pregrasp_in_table(
+            pos, rot, params.corners, params.radii, task.pregrasp_offset, np
+        ),
+        finite=finite and not warned,
+        speed=speed,
+        stopped=stopped,
+        peak_force=peak,
+        rise=d.xipos[idx.object_body, 2] - params.com_z,
+        clearance=grasp.lowest_point(params.vertices, d.xpos[idx.object_body], r_obj, np),
         touch=d.sensordata[list(idx.pad_sensors)].copy(),
         slip_t=slip_t,
         slip_cos=slip_cos,
+        creep=creep,
     )
 
 
@@ -150,9 +185,15 @@ def make_simulator(cfg: GraspConfig, obj: objects.ObjectModel) -> boundary.PoolS
     """Native MuJoCo over a process pool of `cfg.sim.workers` (0: one per core).
 
     Args:
-        cfg: the grasp config, `sim.backend` native.
+        cfg: the grasp config, `sim.backend` native; `sim.workers` and `sim.batch_size` 0 are
+            chosen here (every core; `backends.native_batch_size`).
         obj: the loaded object.
     """
+    workers = backends.workers(cfg.sim.workers)
+    batch_size = cfg.sim.batch_size or backends.native_batch_size(workers)
+    cfg = dataclasses.replace(
+        cfg, sim=dataclasses.replace(cfg.sim, workers=workers, batch_size=batch_size)
+    )
     params = native_params(cfg, build_model(obj, cfg.gripper, cfg.sim), obj.T_og)
     return boundary.PoolSimulator(
         _start_worker,
