@@ -26,6 +26,7 @@ from taskpose_mjx.sim.tasks import grasp, grasp_mjx, grasp_native
 from taskpose_mjx.sim.tasks.grasp import Measures
 
 OBJECTS = objects.PROCEDURAL_OBJECTS
+GRIPPER = grippers.gripper("2f85")
 YCB = Path(__file__).resolve().parents[2] / "shared" / "ycb"
 # CoACD hulls of the five YCB meshes at their default parameters (a cache, keyed by mesh bytes and
 # parameters as objects.py makes it), so the real-mesh grasps run in the default suite; a changed
@@ -52,9 +53,11 @@ def test_yaml_defaults_equal_python_defaults():
         "task": _yaml("task", "grasp"),
         "object": _yaml("object", "cracker_box"),
         "gripper": _yaml("gripper", "2f85"),
-        "sim": _yaml("sim", "mjx"),
+        "sim": _yaml("sim", "auto"),
     }
     assert grasp.config_from_dict(d) == grasp.default_config("cracker_box")
+    mjx = grasp.config_from_dict({**d, "sim": _yaml("sim", "mjx")})
+    assert (mjx.sim.backend, mjx.sim.batch_size) == ("mjx", 0)
     native = grasp.config_from_dict({**d, "sim": _yaml("sim", "native")})
     assert native.sim.backend == "native"
 
@@ -67,6 +70,9 @@ def test_yaml_defaults_equal_python_defaults():
         ({"object": None, "sim": {"timestep": -0.004}}, "timestep"),
         ({"object": None, "gripper": {"grip_force": -1.0}}, "grip_force"),
         ({"object": None, "task": {"lift_height": 0.05}}, "lift_height"),
+        ({"object": None, "task": {"hold_time": 0.5}}, "hold_time"),
+        ({"object": None, "task": {"approach_time": 0.3}}, "approach_time"),
+        ({"object": None, "gripper": {"grip_force": 300.0}}, "grip_force"),
         ({"task": {}}, "object"),
     ],
 )
@@ -133,11 +139,12 @@ sim.close()
 
 
 def test_schedule_approaches_closes_lifts_and_holds():
-    task = grasp.TaskConfig()
-    s = grasp.schedule(task, 0.004, closed=0.0625)
-    assert s.steps == 250
+    task, gripper = grasp.TaskConfig(), scene.GripperConfig()
+    dt = 0.004
+    s = grasp.schedule(task, gripper, dt)
+    assert s.steps == 738
     assert s.back[0] < task.pregrasp_offset and s.back[0] > 0.99 * task.pregrasp_offset
-    k_app = round(task.approach_time / 0.004)
+    k_app = round(task.approach_time / dt)
     assert s.back[k_app - 1] == 0.0 and np.all(s.back[k_app:] == 0)
     assert (
         np.all(np.diff(s.back) <= 0)
@@ -145,7 +152,13 @@ def test_schedule_approaches_closes_lifts_and_holds():
         and np.all(np.diff(s.grip) >= 0)
     )
     assert np.all(s.grip[:k_app] == 0) and np.all(s.lift[: s.closed_step + 1] == 0)
-    assert s.grip[s.closed_step] == 0.0625 and s.lift[-1] == task.lift_height >= 0.1
+    closed = GRIPPER.stroke + gripper.grip_force / gripper.grip_kp
+    assert s.grip[s.closed_step] == pytest.approx(closed) and s.lift[-1] == task.lift_height >= 0.1
+    # The arm accelerates at most max_accel (2 m/s^2), the pads close at most at close_speed.
+    for motion in (s.back, s.lift):
+        assert np.abs(np.diff(motion, 2)).max() / dt**2 <= task.max_accel * 1.01
+    assert np.diff(s.grip).max() / dt <= gripper.close_speed * (1 + 1e-9)
+    assert (s.steps - s.hold_step) * dt >= 1.0  # a hold of at least a second
 
 
 def _measures(**kw) -> Measures:
@@ -153,10 +166,14 @@ def _measures(**kw) -> Measures:
         in_table=False,
         finite=True,
         speed=0.1,
-        rise=0.11,
-        touch=np.array([40.0, 40.0]),
+        stopped=False,
+        peak_force=10.0,
+        rise=0.1,
+        clearance=0.09,
+        touch=np.array([60.0, 60.0]),
         slip_t=0.002,
         slip_cos=1.0,
+        creep=0.0002,
     )
     return Measures(**{**base, **kw})
 
@@ -165,10 +182,12 @@ def _measures(**kw) -> Measures:
     "kw,code",
     [
         ({}, Outcome.SUCCESS),
-        ({"rise": 0.01}, Outcome.FAILURE),
-        ({"touch": np.array([40.0, 0.0])}, Outcome.UNSTABLE),
-        ({"slip_t": 0.02}, Outcome.UNSTABLE),
-        ({"slip_cos": np.cos(0.3)}, Outcome.UNSTABLE),
+        ({"rise": 0.01}, Outcome.FAILURE),  # e.g. knocked over: its centre of mass did not rise
+        ({"touch": np.array([60.0, 0.0])}, Outcome.FAILURE),  # a one-pad lift
+        ({"clearance": 0.0}, Outcome.FAILURE),  # still on the table
+        ({"stopped": True}, Outcome.FAILURE),  # the protective stop fired
+        ({"slip_t": 0.05}, Outcome.UNSTABLE),
+        ({"slip_cos": np.cos(0.6)}, Outcome.UNSTABLE),
         ({"in_table": True}, Outcome.INVALID),
         ({"finite": False}, Outcome.INVALID),
         ({"speed": 1e3, "rise": 0.01}, Outcome.INVALID),
@@ -238,8 +257,8 @@ def test_pregrasp_in_table_is_invalid_never_success():
     cfg = grasp.default_config("cracker_box")
     obj = objects.load_object(cfg.object)
     m = scene.build_model(obj, cfg.gripper, cfg.sim)
-    idx = scene.scene_index(m, grippers.gripper(cfg.gripper.name))
-    pad_tip = scene.gripper_corners(m, idx)[:, 2].max()  # deepest point along the approach axis
+    corners, radii = scene.gripper_corners(m, scene.scene_index(m, GRIPPER))
+    pad_tip = (corners[:, 2] + radii).max()  # deepest point along the approach axis
     # The pre-grasp tool sits pregrasp_offset above the grasp pose; tz lowers it.
     reach = obj.T_og[2, 3] + cfg.task.pregrasp_offset - pad_tip
     errors = np.zeros((3, 6))
@@ -262,3 +281,153 @@ def test_metadata_is_json_safe_and_complete():
     np.testing.assert_allclose(attrs["T_ot"], obj.T_og)
     assert attrs["sim"]["timestep"] == cfg.sim.timestep
     assert json.loads(json.dumps(attrs)) == attrs
+
+
+# Named physical cases (docs/physics.md), through the native simulator on stand-ins and meshes.
+
+
+def _maybe_real(name: str, real: bool, tmp_path, monkeypatch) -> grasp.GraspConfig:
+    cfg = grasp.default_config(name)
+    if not real:
+        return cfg
+    mesh = YCB / objects.YCB_IDS[name] / "textured.obj"
+    if not mesh.exists():
+        pytest.skip(f"{mesh} is missing (the real YCB meshes live in ../shared/ycb/)")
+    shutil.copytree(COACD_CACHE, tmp_path / "coacd")
+    monkeypatch.setenv("TASKPOSE_CACHE", str(tmp_path / "coacd"))
+    return dataclasses.replace(cfg, object=dataclasses.replace(cfg.object, mesh=str(mesh)))
+
+
+@pytest.mark.parametrize("real", [False, True], ids=["standin", "real"])
+def test_pads_over_a_side_wider_than_the_stroke_are_never_accepted(real, tmp_path, monkeypatch):
+    """Turned 90 degrees about the approach axis, the fingers close across the cracker box's
+    158 mm side (the stroke is 85 mm): the pads land on its top, the arm stops, and no such cell
+    is a success or an unstable success, whatever the small shift or tilt. (The bottles, turned,
+    are held by their narrower shoulders at the pads' height: not such a case.)"""
+    cfg = _maybe_real("cracker_box", real, tmp_path, monkeypatch)
+    obj = objects.load_object(cfg.object)
+    closing = obj.T_og[:3, 1]
+    # The grasp's own side fits.
+    assert obj.extents[int(np.argmax(np.abs(closing)))] < GRIPPER.stroke
+    errors = np.array(
+        [
+            [tx, ty, tz, rx, 0.0, rz]
+            for rz in (np.pi / 2, -np.pi / 2)
+            for tx, ty in ((0.0, 0.0), (0.01, -0.01), (-0.01, 0.01))
+            for tz in (-0.01, 0.0, 0.01)
+            for rx in (0.0, 0.13)
+        ]
+    )
+    codes = native_codes(cfg, errors)
+    assert not np.isin(codes, [Outcome.SUCCESS, Outcome.UNSTABLE]).any(), errors[
+        np.isin(codes, [Outcome.SUCCESS, Outcome.UNSTABLE])
+    ]
+
+
+@pytest.mark.parametrize("real", [False, True], ids=["standin", "real"])
+def test_a_pad_landing_on_the_top_never_pushes_harder_than_the_arm_can(real, tmp_path, monkeypatch):
+    """A closing-axis error of 2 cm lands a pad on the cracker box's top face: the protective stop
+    fires, the cell fails, and the force between gripper and box never exceeds the arm's limit."""
+    cfg = _maybe_real("cracker_box", real, tmp_path, monkeypatch)
+    obj = objects.load_object(cfg.object)
+    m = scene.build_model(obj, cfg.gripper, cfg.sim)
+    params = grasp.rollout_params(cfg, m, obj.T_og, "jax")
+    axis = int(np.argmax(np.abs(obj.T_og[:3, 1])))  # the closing axis in the object frame
+    error = np.zeros((1, 6))
+    error[0, axis] = 0.02
+    body = params.index.object_body
+    peak = []
+
+    def gripper_on_object(k, d):
+        total = 0.0
+        force = np.zeros(6)
+        for i in range(d.ncon):
+            bodies = m.geom_bodyid[d.contact.geom[i]]
+            if (body in bodies) and (0 not in bodies):  # gripper-object, not the table's
+                mujoco.mj_contactForce(m, d, i, force)
+                total += force[0]
+        peak.append(total)
+
+    poses = grasp_native.tool_poses(error, params)
+    ms = grasp_native.measure(
+        m,
+        mujoco.MjData(m),
+        *(a[0] for a in poses),
+        params,
+        gripper_on_object,
+    )
+    assert ms.stopped and grasp.classify(ms, cfg.task, np) == Outcome.FAILURE
+    assert max(peak) > 0.5 * cfg.gripper.stop_force  # it did push, ...
+    assert max(peak) <= cfg.gripper.arm_force  # ... never past what the arm can
+
+
+def _through_the_simulator(cfg: grasp.GraspConfig, errors: np.ndarray):
+    """Codes from the task's public simulator (native, one worker), and per cell the native
+    measures with the object's final tilt from upright (degrees) and final pad forces."""
+    errors = np.asarray(errors, float)
+    sim = dataclasses.replace(cfg.sim, backend="native", workers=1, batch_size=len(errors))
+    codes = tasks.simulate(dataclasses.replace(cfg, sim=sim), errors)
+    obj = objects.load_object(cfg.object)
+    m = scene.build_model(obj, cfg.gripper, cfg.sim)
+    params = grasp_native.native_params(cfg, m, obj.T_og)
+    poses = grasp_native.tool_poses(errors, params)
+    d = mujoco.MjData(m)
+    up = params.T_wo[:3, 2]
+    out = []
+    for i in range(len(errors)):
+        ms = grasp_native.measure(m, d, *(a[i] for a in poses), params)
+        axis = d.xmat[params.index.object_body].reshape(3, 3)[:, 2]
+        out.append((ms, float(np.degrees(np.arccos(np.clip(axis @ up, -1.0, 1.0))))))
+    return codes, out
+
+
+# Wide errors (3-4 cm, up to 30 degrees) that knock the mustard bottle onto its side during the
+# approach or the closing, without the protective stop firing: found by a native search of random
+# cells within 4 cm, 0.8 rad and any rz (docs/physics.md, named cases).
+KNOCKED_OVER = {
+    False: [
+        [-0.0178, 0.004, 0.0034, -0.0016, -0.1209, 0.4754],
+        [0.016, -0.0354, 0.0246, 0.1867, -0.4901, -0.9563],
+    ],
+    True: [
+        [0.0173, -0.0037, -0.0131, 0.3075, -0.0514, -1.1837],
+        [-0.0318, -0.0067, 0.0055, 0.0753, 0.0569, 3.0961],
+        [0.0018, -0.0109, 0.0112, -0.1787, -0.1382, -1.4467],
+    ],
+}
+
+
+@pytest.mark.parametrize("real", [False, True], ids=["standin", "real"])
+def test_a_knocked_over_object_is_a_failure(real, tmp_path, monkeypatch):
+    """The bottle ends on its side (its axis more than 45 degrees from upright, with no stop to
+    explain the failure): the cell is a failure, whatever its origin's or centre's height."""
+    cfg = _maybe_real("mustard_bottle", real, tmp_path, monkeypatch)
+    codes, cells = _through_the_simulator(cfg, KNOCKED_OVER[real])
+    for ms, tilt in cells:
+        assert tilt > 45.0 and not ms.stopped, (tilt, ms)
+    np.testing.assert_array_equal(codes, Outcome.FAILURE)
+
+
+# Found by the same search on the mug stand-in: a finger catches the mug, which rises 4 cm hanging
+# upside down from it while neither pad touches it.
+LIFTED_WITHOUT_BOTH_PADS = [
+    [
+        -0.027480739532523783,
+        -0.007575922061740501,
+        0.014529405633499755,
+        0.4260749460494168,
+        -0.6273022611413759,
+        -2.1221099306743847,
+    ]
+]
+
+
+def test_a_mug_caught_on_a_finger_is_a_failure():
+    """The mug rises with the gripper, upside down on a finger, touching neither pad: a failure
+    (not lifted between both pads), not an (unstable) success."""
+    cfg = grasp.default_config("mug")
+    codes, cells = _through_the_simulator(cfg, LIFTED_WITHOUT_BOTH_PADS)
+    for ms, tilt in cells:
+        assert ms.rise > 0.03 and tilt > 90.0 and ms.clearance > 0.01, (ms, tilt)
+        assert (ms.touch > cfg.task.touch_min).sum() == 0 and not ms.stopped
+    np.testing.assert_array_equal(codes, Outcome.FAILURE)

@@ -5,34 +5,22 @@ batch boundary (`boundary.VmapSimulator`, `jax.jit(jax.vmap(...))`). The schedul
 definition and the classification are the task's (`grasp.py`), shared with native MuJoCo.
 """
 
+import dataclasses
+
 import jax
 import jax.numpy as jp
 from jax.typing import ArrayLike
-from mujoco import mjx
 
 from taskpose_mjx.core import se3
-from taskpose_mjx.sim import boundary, objects
+from taskpose_mjx.sim import backends, boundary, objects, quiet
 from taskpose_mjx.sim.scenes.grasp import build_model
 from taskpose_mjx.sim.tasks import grasp
 from taskpose_mjx.sim.tasks.grasp import GraspConfig, Measures, RolloutParams
 
+mjx = quiet.import_mjx()  # without the "Failed to import warp" lines of a machine without it
+
 # Arrays traced, the fields marked static (model, index, task, ...) hashed into the compilation.
 jax.tree_util.register_dataclass(RolloutParams)
-
-
-def resolve_impl(impl: str) -> str:
-    """`auto` -> `warp` on an NVIDIA GPU when mujoco_warp imports, else `jax`; others unchanged."""
-    if impl != "auto":
-        return impl
-    import jax
-
-    if jax.default_backend() != "gpu":
-        return "jax"
-    try:
-        import mujoco_warp  # noqa: F401
-    except ImportError:
-        return "jax"
-    return "warp"
 
 
 def device_params(params: RolloutParams) -> RolloutParams:
@@ -100,9 +88,11 @@ def rollout(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> jax.Array
 def measure(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> Measures:
     """Simulates one grasp and returns the measures its outcome is decided from.
 
+    The commands at step k are the schedule's at step k until the protective stop fires; from
+    then on they stay where they were (the arm stops and holds, the gripper keeps its command).
     The data is made inside, as impl=warp requires under vmap. Arguments as for `rollout`.
     """
-    idx = params.index
+    idx, gripper = params.index, params.gripper
     m = params.model
     dx = mjx.make_data(m, impl=params.impl, naconmax=params.naconmax, njmax=params.njmax)
     pos, quat, rot = tool_pose(error, params)
@@ -115,7 +105,7 @@ def measure(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> Measures:
         mocap_pos=dx.mocap_pos.at[idx.wrist_mocap].set(start),
         mocap_quat=dx.mocap_quat.at[idx.wrist_mocap].set(quat),
     )
-    fingers = jp.asarray(idx.finger_actuators)
+    last = params.back.shape[0] - 1
 
     def pose_in_tool(dx):
         return grasp.object_in_tool(
@@ -125,35 +115,60 @@ def measure(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> Measures:
             dx.xmat[idx.object_body].reshape(3, 3),
         )
 
-    def step(carry, x):
-        dx, rel = carry
-        back, lift, grip, k = x
+    def step(carry, k):
+        dx, kc, load, stopped, peak, speed, finite, rel_closed, rel_hold = carry
+        target = grasp.wrist_target(pos, rot, params.back[kc], params.lift[kc], jp)
         dx = dx.replace(
-            mocap_pos=dx.mocap_pos.at[idx.wrist_mocap].set(
-                grasp.wrist_target(pos, rot, back, lift, jp)
-            ),
-            ctrl=dx.ctrl.at[fingers].set(grip),
+            mocap_pos=dx.mocap_pos.at[idx.wrist_mocap].set(target),
+            ctrl=dx.ctrl.at[idx.grip_actuator].set(params.grip[kc]),
         )
         dx = mjx.step(mx, dx)
-        rel = jax.tree.map(
-            lambda new, old: jp.where(k == params.closed_step, new, old), pose_in_tool(dx), rel
+        load = grasp.filtered_load(
+            jp.stack(grasp.wrist_load(dx.actuator_force, idx, jp)), load, params.stop_gain
         )
-        return (dx, rel), None
+        armed = k <= params.closed_step
+        stopped = stopped | (
+            armed & ((load[0] > gripper.stop_force) | (load[1] > gripper.stop_torque))
+        )
+        peak = jp.maximum(peak, jp.where(armed, load[0], 0.0))
+        speed = jp.maximum(speed, jp.max(jp.abs(dx.qvel)))
+        finite = finite & jp.all(jp.isfinite(dx.qpos)) & jp.all(jp.isfinite(dx.qvel))
+        rel = pose_in_tool(dx)
+        rel_closed = jax.tree.map(
+            lambda new, old: jp.where(k == params.closed_step, new, old), rel, rel_closed
+        )
+        rel_hold = jax.tree.map(
+            lambda new, old: jp.where(k == params.hold_step, new, old), rel, rel_hold
+        )
+        kc = jp.where(stopped, kc, jp.minimum(k + 1, last))
+        return (dx, kc, load, stopped, peak, speed, finite, rel_closed, rel_hold), None
 
     rel0 = (jp.zeros(3, jp.float32), jp.eye(3, dtype=jp.float32))
-    steps = jp.arange(params.back.shape[0])
-    (dx, rel_closed), _ = jax.lax.scan(
-        step, (dx, rel0), (params.back, params.lift, params.grip, steps)
+    zero = jp.zeros((), jp.float32)
+    load0 = jp.zeros(2, jp.float32)
+    carry = (dx, jp.zeros((), jp.int32), load0, jp.array(False), zero, zero, jp.array(True))
+    carry = (*carry, rel0, rel0)
+    (dx, _, _, stopped, peak, speed, finite, rel_closed, rel_hold), _ = jax.lax.scan(
+        step, carry, jp.arange(last + 1)
     )
-    slip_t, slip_cos = grasp.slip(rel_closed, pose_in_tool(dx), jp)
+    rel_end = pose_in_tool(dx)
+    slip_t, slip_cos = grasp.slip(rel_closed, rel_end, jp)
+    creep, _ = grasp.slip(rel_hold, rel_end, jp)
+    p_obj, r_obj = dx.xpos[idx.object_body], dx.xmat[idx.object_body].reshape(3, 3)
     return Measures(
-        in_table=grasp.pregrasp_in_table(pos, rot, params.corners, params.task.pregrasp_offset, jp),
-        finite=jp.all(jp.isfinite(jp.concatenate([dx.qpos, dx.qvel]))),
-        speed=jp.max(jp.abs(dx.qvel)),
-        rise=dx.xpos[idx.object_body, 2] - params.object_qpos[2],
+        in_table=grasp.pregrasp_in_table(
+            pos, rot, params.corners, params.radii, params.task.pregrasp_offset, jp
+        ),
+        finite=finite,
+        speed=speed,
+        stopped=stopped,
+        peak_force=peak,
+        rise=dx.xipos[idx.object_body, 2] - params.com_z,
+        clearance=grasp.lowest_point(params.vertices, p_obj, r_obj, jp),
         touch=dx.sensordata[jp.asarray(idx.pad_sensors)],
         slip_t=slip_t,
         slip_cos=slip_cos,
+        creep=creep,
     )
 
 
@@ -166,15 +181,24 @@ def make_simulator(cfg: GraspConfig, obj: objects.ObjectModel) -> boundary.VmapS
     """`jax.jit(jax.vmap(rollout))` over batches of `cfg.sim.batch_size`, split over the local devices.
 
     Args:
-        cfg: the grasp config, `sim.backend` mjx and `sim.impl` resolved (`grasp.resolve_config`).
+        cfg: the grasp config, `sim.backend` mjx and `sim.impl` resolved (`grasp.resolve_config`);
+            `sim.batch_size` 0 is chosen here (`backends.mjx_batch_size`).
         obj: the loaded object.
     """
     m = build_model(obj, cfg.gripper, cfg.sim)
     impl = cfg.sim.impl
-    # Each device simulates its slice of the batch: warp allocates contacts for that many worlds.
     devices = len(jax.local_devices())
+    if not cfg.sim.batch_size:  # the free memory of one device, times the devices
+        batch_size = backends.mjx_batch_size(impl, cfg.sim.njmax) * devices
+        cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, batch_size=batch_size))
+    # Each device simulates its slice of the batch: warp allocates contacts for that many worlds.
     per_device = boundary.device_batch(cfg.sim.batch_size, devices) // devices
     params = grasp.rollout_params(cfg, m, obj.T_og, impl, per_device)
+    # On the CPU a batch larger than jaxlib's inline LAPACK limit deadlocks (see
+    # boundary._LAPACK_INLINE_FLOPS; 219 cells for the grasp scenes' nv = 14): each device's
+    # slice runs as equal slices under the limit inside the same jitted call. Measured on two
+    # shared cores, it costs nothing: 50.3 ms of CPU per cell as 2 x 128, 50.5 ms in one vmap of 218.
+    cpu = impl == "jax" and jax.default_backend() == "cpu"
     return boundary.VmapSimulator(
         _cell,
         (mjx.put_model(m, impl=impl), device_params(params)),
@@ -182,4 +206,5 @@ def make_simulator(cfg: GraspConfig, obj: objects.ObjectModel) -> boundary.VmapS
         steps_per_cell=len(params.back),
         config=cfg,
         metadata=grasp.metadata(cfg, obj),
+        slice_limit=boundary.lapack_inline_batch(m.nv) if cpu else None,
     )
