@@ -175,13 +175,13 @@ class VmapSimulator(_Batches):
     """`jax.jit(jax.vmap(cell, in_axes=(None, 0)))` over fixed batches on every local device.
 
     Each batch is split along a 1-D device mesh (`local_mesh`): the model is replicated, the
-    errors are sharded, and every device runs the vmapped cell on its slice. `placement` says
-    how the slices reach the devices:
+    errors are sharded, and every device runs the vmapped cell on its part. `placement` says
+    how the parts reach the devices:
 
-    - `mesh`: one `jax.shard_map` call over the mesh; XLA places the slices and runs the
+    - `mesh`: one `jax.shard_map` call over the mesh; XLA places the parts and runs the
       devices together. Inside `shard_map` every device runs its own local program, so a
       custom call that XLA cannot partition (MuJoCo Warp's kernels) needs no sharding rule.
-    - `per_device`: one jitted call per device, fed round-robin with consecutive slices of
+    - `per_device`: one jitted call per device, fed round-robin with consecutive parts of
       the batch, each on its own copy of the model; the fallback for a cell that cannot run
       inside `shard_map`. JAX compiles it once per device (an executable is bound to its
       device): four CPU devices took four times the mesh's compile time.
@@ -198,18 +198,19 @@ class VmapSimulator(_Batches):
         steps_per_cell: physics steps (or solver iterations) per cell.
         config: the task config, every choice resolved.
         metadata: JSON-safe store attributes.
-        slice_limit: the most cells one vmapped call may hold on a device (None: no limit). A
-            larger per-device batch runs as equal slices under the limit, one after another
-            inside the same jitted call (`lax.map` of the vmapped cell), padded by repeating its
-            first error and cut back: MJX jax on the CPU passes `lapack_inline_batch(m.nv)` (see
-            `_LAPACK_INLINE_FLOPS`).
         devices: the devices to split each batch over; by default every local device.
         placement: `mesh` or `per_device` (above).
+        slice_limit: the most cells one vmapped call may hold on a device (None: no limit). A
+            larger slice runs as equal slices under the limit, one after another inside the same
+            jitted call (`lax.map` of the vmapped cell), padded by repeating its first error and
+            cut back: MJX jax on the CPU passes `lapack_inline_batch(m.nv)` (see
+            `_LAPACK_INLINE_FLOPS`).
 
     Attributes:
         batch_size: `batch_size` rounded up to a multiple of the device count.
         mesh: the device mesh.
-        slices: how many slices each device's share of a batch runs as (1: one vmapped call).
+        device: the devices in words, for the sweep's start line.
+        slices: how many slices each device's part of a batch runs as (1: one vmapped call).
         slice_size: the cells of each slice.
 
     Raises:
@@ -225,9 +226,9 @@ class VmapSimulator(_Batches):
         steps_per_cell: int,
         config: Any,
         metadata: dict,
-        slice_limit: int | None = None,
         devices: Sequence[Any] | None = None,
         placement: str = "mesh",
+        slice_limit: int | None = None,
     ):
         import jax  # here, not at the top: pool workers import this module
         from jax.sharding import NamedSharding, PartitionSpec
@@ -238,17 +239,17 @@ class VmapSimulator(_Batches):
         n = self.mesh.size
         super().__init__(device_batch(batch_size, n), steps_per_cell, config, metadata)
         self.placement = placement
-        self.device = _device_name()
-        per_device = self.batch_size // n
-        self.slices, self.slice_size = slices(per_device, slice_limit)
-        local = (cell, self.slices, self.slice_size, per_device)
+        self.device = _device_name(self.mesh)
+        local = self.batch_size // n
+        self.slices, self.slice_size = slices(local, slice_limit)
+        shape = (self.slices, self.slice_size, local)
         if placement == "mesh":
             self._sharding = NamedSharding(self.mesh, PartitionSpec(BATCH_AXIS))
             self._models = [jax.device_put(model, NamedSharding(self.mesh, PartitionSpec()))]
-            self._cells = _sharded(*local, self.mesh)
+            self._cells = _sharded(cell, self.mesh, *shape)
         else:
             self._models = [jax.device_put(model, d) for d in self.mesh.devices.flat]
-            self._cells = _batched(*local)
+            self._cells = _batched(cell, *shape)
 
     def dispatch(self, errors: np.ndarray) -> Thunk:
         """Starts (batch_size, 6) errors on the devices; the thunk blocks and gives uint8 codes."""
@@ -269,23 +270,22 @@ class VmapSimulator(_Batches):
         return lambda: np.concatenate([np.asarray(c, np.uint8) for c in codes])
 
 
-def _device_name() -> str:
-    import jax
-
-    device = jax.devices()[0]
+def _device_name(mesh: Any) -> str:
+    device = mesh.devices.flat[0]
+    n = f"{mesh.size} x " if mesh.size > 1 else ""
     if device.platform == "cpu":
-        return f"the CPU ({os.cpu_count()} cores)"
+        return f"{n}the CPU ({os.cpu_count()} cores)"
     stats = device.memory_stats() or {}
     if "bytes_limit" in stats:
         free = (stats["bytes_limit"] - stats.get("bytes_in_use", 0)) / 2**30
-        return f"{device.device_kind} ({free:.1f} GiB free)"
-    return device.device_kind
+        return f"{n}{device.device_kind} ({free:.1f} GiB free)"
+    return f"{n}{device.device_kind}"
 
 
 def _local(
     cell: Callable[[Any, Any], Any], count: int, size: int, batch_size: int
 ) -> Callable[[Any, Any], Any]:
-    """The vmapped cell over `batch_size` errors, run as `count` slices of `size` (not jitted)."""
+    """The vmapped cell over one device's `batch_size` errors, as `count` slices of `size`."""
     import jax  # here, not at the top: pool workers import this module
     import jax.numpy as jp
 
@@ -315,20 +315,23 @@ def _batched(
 
 @functools.cache
 def _sharded(
-    cell: Callable[[Any, Any], Any], count: int, size: int, batch_size: int, mesh: Any
+    cell: Callable[[Any, Any], Any], mesh: Any, count: int, size: int, batch_size: int
 ) -> Callable[[Any, Any], Any]:
-    # The (sliced) vmapped cell on each device's share of the batch; the model replicated. The
-    # varying-axis check is off: MuJoCo Warp's FFI calls return values without varying-axis types,
-    # which the check refuses inside the rollout's scan (google-deepmind/mujoco#3426), and the
-    # cell never mixes cells of the batch, so there is nothing for it to find.
+    # Each device runs the local function on its part of the batch; the model replicated. The
+    # varying-axis check is off: MuJoCo Warp's FFI calls return values without varying-axis
+    # types, which the check refuses inside the rollout's scan (google-deepmind/mujoco#3426), and
+    # the cell never mixes cells of the batch, so there is nothing for it to find.
     import jax
     from jax.sharding import PartitionSpec
 
-    local = _local(cell, count, size, batch_size)
     spec = PartitionSpec(BATCH_AXIS)
     return jax.jit(
         jax.shard_map(
-            local, mesh=mesh, in_specs=(PartitionSpec(), spec), out_specs=spec, check_vma=False
+            _local(cell, count, size, batch_size),
+            mesh=mesh,
+            in_specs=(PartitionSpec(), spec),
+            out_specs=spec,
+            check_vma=False,
         )
     )
 

@@ -122,17 +122,17 @@ def _prepare(
     configs: Sequence[Any],
     randomize: RandomizeConfig | None,
     cpus: int | None,
-) -> tuple[list[Any], int]:
+) -> tuple[list[Any], int, int]:
     """Resolves the configs where units run and creates or resumes the store, alone.
 
     Returns:
-      The resolved configs and the physics steps of a cell summed over the draws.
+      The resolved configs, the physics steps of a cell summed over the draws, the batch size.
     """
     configs = [task.resolve_config(c) for c in configs]
     sims = _simulators(task, configs, cpus)
     try:
         sweep.create_store(store, grid, sims, randomize)  # clears a crashed run's temp files
-        return configs, sum(int(s.steps_per_cell) for s in sims)
+        return configs, sum(int(s.steps_per_cell) for s in sims), int(sims[0].batch_size)
     finally:
         for sim in sims:
             sim.close()
@@ -237,7 +237,9 @@ def _launch(ray, store, grid, task, configs, randomize, launcher, progress, star
     cpus = None if gpus else launcher.cpus_per_unit
     prepare = ray.remote(_prepare).options(**placement, max_retries=launcher.max_retries)
     try:
-        configs, steps = ray.get(prepare.remote(store, grid, task, configs, randomize, cpus))
+        configs, steps, batch_size = ray.get(
+            prepare.remote(store, grid, task, configs, randomize, cpus)
+        )
     except ray.exceptions.RayTaskError as e:
         if isinstance(e.cause, acceptance_map.AcceptanceMapError):
             raise e.cause from None  # e.g. a store written with another config: its own message
@@ -284,6 +286,7 @@ def _launch(ray, store, grid, task, configs, randomize, launcher, progress, star
     summary = SweepSummary(
         cells=grid.size,
         computed=computed,
+        batch_size=batch_size,
         **{k: counts[k] for k in ("success", "unstable", "failure", "invalid", "not_computed")},
         wall_s=wall,
         cells_per_s=computed / wall,

@@ -188,17 +188,16 @@ def make_simulator(cfg: GraspConfig, obj: objects.ObjectModel) -> boundary.VmapS
     m = build_model(obj, cfg.gripper, cfg.sim)
     impl = cfg.sim.impl
     devices = len(jax.local_devices())
-    if not cfg.sim.batch_size:
-        # The automatic size is per device (from its free memory); the batch spans them all.
+    if not cfg.sim.batch_size:  # the free memory of one device, times the devices
         batch_size = backends.mjx_batch_size(impl, cfg.sim.njmax) * devices
         cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, batch_size=batch_size))
-    # Each device simulates its share of the batch: warp allocates contacts for that many worlds.
+    # Each device simulates its slice of the batch: warp allocates contacts for that many worlds.
     per_device = boundary.device_batch(cfg.sim.batch_size, devices) // devices
     params = grasp.rollout_params(cfg, m, obj.T_og, impl, per_device)
     # On the CPU a batch larger than jaxlib's inline LAPACK limit deadlocks (see
-    # boundary._LAPACK_INLINE_FLOPS; 219 cells for nv = 14): each device's share runs as equal
-    # slices under the limit inside the same jitted call. Measured on two shared cores, it costs
-    # nothing: 50.3 ms of CPU per cell as 2 x 128, 50.5 ms in one vmap of 218.
+    # boundary._LAPACK_INLINE_FLOPS; 219 cells for the grasp scenes' nv = 14): each device's
+    # slice runs as equal slices under the limit inside the same jitted call. Measured on two
+    # shared cores, it costs nothing: 50.3 ms of CPU per cell as 2 x 128, 50.5 ms in one vmap of 218.
     cpu = impl == "jax" and jax.default_backend() == "cpu"
     return boundary.VmapSimulator(
         _cell,
