@@ -9,7 +9,7 @@ does) is computed against each map. Reports the mean and largest |dP|, how many 
 Ours threshold differently, and the maps' cell agreement. JSON of every number to --out.
 
     python benchmarks/map_difference.py --mesh-dir ../shared/ycb --out $OUT   # the GPU host
-    python benchmarks/map_difference.py --objects cracker_box --tiny --trials 2 # a CPU smoke run
+    python benchmarks/map_difference.py --objects cracker_box --tiny --trials 2 --other native
 """
 
 import argparse
@@ -36,17 +36,18 @@ from taskpose_mjx.sim.tasks import grasp
 TINY = ErrorGrid((0.01, 0.01, 0.0), 0.01, (0.0, 0.0, np.radians(10)), np.radians(10))
 
 
-def maps(cfg: grasp.GraspConfig, grid: ErrorGrid, batch: int) -> dict[str, np.ndarray]:
-    """Outcome codes of every grid cell, native and MJX, each of `grid.shape`."""
+def maps(cfg: grasp.GraspConfig, grid: ErrorGrid, batch: int, other: str = "mjx") -> dict:
+    """(name, codes of `grid.shape`) of every grid cell: `native`, and `other` (`mjx`)."""
     errors = grid.errors(np.arange(grid.size))
     out = {}
-    for backend, b in (("native", max(256, batch // 64)), ("mjx", batch)):
+    for key, backend, b in (("native", "native", max(256, batch // 64)), ("other", other, batch)):
         sim_cfg = dataclasses.replace(cfg.sim, backend=backend, batch_size=min(b, grid.size))
         sim = grasp.make_simulator(dataclasses.replace(cfg, sim=sim_cfg))
         t0 = time.perf_counter()
         codes = boundary.run_batches(sim, errors)
         print(f"  {backend}: {grid.size} cells in {time.perf_counter() - t0:.1f} s", flush=True)
-        out[backend if backend == "native" else sim.config.sim.impl] = codes.reshape(grid.shape)
+        name = sim.config.sim.impl if backend == "mjx" else backend
+        out[key] = (name, codes.reshape(grid.shape))
         sim.close()
     return out
 
@@ -62,9 +63,9 @@ def measure_object(name: str, args, config: experiment.ExperimentConfig) -> dict
         mesh = args.mesh_dir / objects.YCB_IDS[name] / "textured.obj"
         cfg = dataclasses.replace(cfg, object=dataclasses.replace(cfg.object, mesh=str(mesh)))
     grid = TINY if args.tiny else config.grid
-    codes = maps(cfg, grid, args.batch_size)
-    native = codes.pop("native")
-    ((impl, other),) = codes.items()
+    codes = maps(cfg, grid, args.batch_size, args.other)
+    native = codes["native"][1]
+    impl, other = codes["other"]
     a = agreement(native.ravel(), other.ravel())
     pol = config.policy
     acc_n, acc_o = (accepted(c, pol.count_unstable) for c in (native, other))
@@ -108,6 +109,9 @@ def main():
     p.add_argument("--batch-size", type=int, default=8192, help="MJX batch")
     p.add_argument("--trials", type=int, default=None, help="first N trials per object")
     p.add_argument("--tiny", action="store_true", help="a 27-cell grid (smoke runs)")
+    p.add_argument(
+        "--other", choices=["mjx", "native"], default="mjx", help="native: a CPU smoke run, dP = 0"
+    )
     p.add_argument("--out", type=Path, default=Path(os.environ.get("OUT", ".")))
     args = p.parse_args()
     config = experiment.default_config()
