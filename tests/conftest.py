@@ -1,6 +1,14 @@
 """Suite-wide settings."""
 
+import os
+
 import pytest
+
+# MuJoCo picks its OpenGL backend when it is first imported: without a display, the rendering
+# tests (perception scenes) use Mesa's software OSMesa unless the environment names another.
+os.environ.setdefault("MUJOCO_GL", "osmesa")
+if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):
+    os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
 _passed = 0
 
