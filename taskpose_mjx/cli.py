@@ -210,6 +210,19 @@ def _render_app(cfg: Any) -> None:
 IK_EVALUATE_KEYS = ("objects", "seed", "policy", "results_dir", "progress")
 
 
+# Keys of conf/evaluate.yaml that the perception experiment shares with the synthetic one; its
+# own are under `perception`.
+PERCEPTION_SHARED_KEYS = (
+    "objects",
+    "occlusions",
+    "grid",
+    "sim",
+    "maps_dir",
+    "results_dir",
+    "progress",
+)
+
+
 def _evaluate_app(cfg: Any) -> None:
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import OmegaConf
@@ -219,7 +232,14 @@ def _evaluate_app(cfg: Any) -> None:
     d = OmegaConf.to_container(cfg, resolve=True)
     del d["task"]  # the experiments build their task configs per object
     task = HydraConfig.get().runtime.choices["task"]
+    mode = d.pop("mode", "perception")
+    perception = d.pop("perception", {}) or {}
+    if task == "grasp" and mode == "perception":
+        _evaluate_perception(perception, d)
+        return
     try:
+        if task == "grasp" and mode != "synthetic":
+            raise ConfigError(f"mode must be perception or synthetic, got {mode!r}")
         if task == "grasp":
             config = experiment.config_from_dict(d)
         elif task == "ik":
@@ -237,6 +257,18 @@ def _evaluate_app(cfg: Any) -> None:
     else:
         experiment_ik.run(config)
         print(Path(config.results_dir, "table_ik.md").read_text())
+
+
+def _evaluate_perception(perception: dict, d: dict) -> None:
+    from taskpose_mjx.evaluation.perception import experiment as perception_experiment
+
+    try:
+        shared = {k: d[k] for k in PERCEPTION_SHARED_KEYS if k in d}
+        config = perception_experiment.config_from_dict({**shared, **perception})
+    except Exception as e:  # noqa: BLE001 - any config failure becomes the one-line message
+        _fail("taskpose-evaluate", e)
+    results = perception_experiment.run(config)
+    print(perception_experiment.markdown(results))
 
 
 def _hydra_main(app: Any, config_name: str) -> None:
@@ -261,7 +293,13 @@ def render_main() -> None:
 
 
 def evaluate_main() -> None:
-    """`taskpose-evaluate [task=ik]`: the decision experiment (BE, VC, GU, Ours), tables and plot."""
+    """`taskpose-evaluate [task=ik] [mode=synthetic]`: the decision experiment (BE, VC, GU, Ours)
+    on the perception loop (or the synthetic tracker), tables and plots."""
+    if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+        # Headless: the perception loop renders offscreen; mujoco reads MUJOCO_GL on import.
+        gl = "egl" if Path("/dev/nvidia0").exists() else "osmesa"
+        os.environ.setdefault("MUJOCO_GL", gl)
+        os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
     _hydra_main(_evaluate_app, "evaluate")
 
 

@@ -179,6 +179,7 @@ EVALUATE = [sys.executable, "-c", "from taskpose_mjx.cli import evaluate_main; e
 @pytest.mark.slow  # sweeps a 3-cell map and simulates the executed grasps: about 20 s
 def test_evaluate_writes_the_table_and_refuses_a_bad_task(tmp_path):
     tiny = [
+        "mode=synthetic",
         "objects=[cracker_box]",
         "occlusions=[[0.0,2]]",
         "grid.t_limits=[0.01,0.0,0.0]",
@@ -193,3 +194,51 @@ def test_evaluate_writes_the_table_and_refuses_a_bad_task(tmp_path):
     assert all(r.split(",")[2] == "2" for r in rows[1:])  # two trials each, the same ones
     bad = run([*EVALUATE, "task=walk"], tmp_path)
     assert bad.returncode != 0 and "walk" in bad.stderr
+
+
+@pytest.mark.slow  # a 3-cell map, 2 perception trials x 2 seeds, their executions: about 2 min
+def test_evaluate_runs_the_perception_loop_by_default(tmp_path):
+    tiny = [
+        "objects=[mug]",
+        "occlusions=[[0.0,1],[0.5,1]]",
+        "grid.t_limits=[0.01,0.0,0.0]",
+        "grid.r_limits=[0.0,0.0,0.0]",
+        "perception.seeds=[0]",
+        "perception.tuning_seeds=[1]",
+        "perception.world.draws=2",
+        "progress=false",
+    ]
+    proc = run([*EVALUATE, *tiny], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = tmp_path / "results"
+    table = (out / "table_grasp.csv").read_text().splitlines()
+    head = table[0].split(",")
+    for column in ("successes_ci_low", "successes_ci_high", "failures_ci_low", "failures_ci_high"):
+        assert column in head
+    assert head[-1] == "seeds"
+    rows = [dict(zip(head, r.split(","), strict=True)) for r in table[1:]]
+    assert {r["method"] for r in rows} >= {"Ours", "VC", "BE", "GU[logmap,100,dq]"}
+    assert all(r["trials"] == "2" and r["seeds"] == "1" for r in rows)
+    trials = (out / "trials_grasp.csv").read_text().splitlines()
+    head = trials[0].split(",")
+    for column in (
+        "seed",
+        "true_occlusion",
+        "tracker_confidence",
+        "p_success",
+        "true_error",
+        "outcome",
+    ):
+        assert column in head
+    # One row per method, threshold set, trial and view: 7 methods x 2 sets x (2 + 2) trials (table
+    # and tuning seed) x 8 views.
+    assert len(trials) - 1 == 7 * 2 * 4 * 8
+    for name in (
+        "table_grasp.png",
+        "thresholds_grasp.png",
+        "comparisons_grasp.csv",
+        "table_grasp.md",
+    ):
+        assert (out / name).is_file()
+    bad = run([*EVALUATE, "mode=dream"], tmp_path)
+    assert bad.returncode != 0 and "dream" in bad.stderr

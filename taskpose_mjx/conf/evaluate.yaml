@@ -1,6 +1,10 @@
 # taskpose-evaluate: the decision experiment (BE, VC, GU, Ours) of the seed paper's Table I, in
-# simulation. Mirrors taskpose_mjx.experiment.default_config(); any key may be overridden, e.g.
-#   taskpose-evaluate objects=[mug] occlusions=[[0.5,2]] grid.t_limits=[0.01,0.01,0.0]
+# simulation. mode=perception (the default) runs the perception loop (rendered views, the particle
+# filter; taskpose_mjx.evaluation.perception.experiment.default_config(), its own keys under
+# `perception`); mode=synthetic the fast synthetic tracker (taskpose_mjx.experiment, keys `seed`,
+# `trial`, `policy`). Any key may be overridden, e.g.
+#   taskpose-evaluate objects=[mug] occlusions=[[0.5,2]] perception.seeds=[0]
+#   taskpose-evaluate perception.world.ycb_dir=../shared/ycb   # render and execute real meshes
 # Maps are swept (or resumed) at ${maps_dir}/<object>.zarr on `grid`; the default is the CPU grid
 # (5, 5, 3, 3, 3, 36): tx, ty ±2 cm and tz ±1 cm at 1 cm, rx and ry ±10° at 10°, rz periodic at 10°.
 defaults:
@@ -8,6 +12,7 @@ defaults:
   - override hydra/job_logging: stdout
   - _self_
 
+mode: perception
 objects: [cracker_box, mustard_bottle, bleach_cleanser, bowl, mug]
 occlusions: [[0.0, 4], [0.3, 8], [0.5, 8]]  # [level, trials] per object
 seed: 0
@@ -39,6 +44,28 @@ sim:  # physics options not named here keep the grasp task's defaults (scene.Sim
   backend: native
   batch_size: 512
   workers: 0  # one per CPU core
+perception:  # the perception experiment's own keys (fields of its ExperimentConfig)
+  seeds: [0, 1, 2, 3, 4]
+  tuning_seeds: [100]
+  thresholds: {ours: 0.6, vc: 0.7, gu: 0.05}
+  gu:  # GU's reductions before the normality test; the first is the table's GU
+    - {samples: 100, parametrisation: logmap, dequantize: true}
+    - {samples: 500, parametrisation: logmap, dequantize: true}
+    - {samples: 500, parametrisation: euler, dequantize: false}
+    - {samples: 500, parametrisation: translation, dequantize: true}
+  tune_max_failure_rate: 0.05
+  world:  # executions: real meshes when ycb_dir is set, physics drawn within +-spread
+    ycb_dir: null
+    coacd_cache: null
+    draws: 8
+    spread: 0.2
+    seed: 0
+  perception:  # the loop: scene, sensor, tracker (defaults of loop.PerceptionConfig)
+    tracker:
+      translations: 32
+      points: 64
+      model_points: 128
+  sdf_cache: null
 maps_dir: maps/grasp_cpu
 results_dir: results
 progress: true

@@ -130,6 +130,9 @@ class ObservationScene:
       vertices: (v, 3) the object's mesh in its object frame (resting on z = 0).
       faces: (f, 3) its triangles.
       camera: the camera's intrinsics (one renderer of that size).
+
+    Raises:
+      RuntimeError: when MuJoCo has no offscreen OpenGL (`MUJOCO_GL` unset without a display).
     """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, camera: CameraConfig):
@@ -176,7 +179,14 @@ class ObservationScene:
             name: m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)]
             for name in ("object", "occluder", "camera")
         }
-        self._renderer = mujoco.Renderer(m, height=camera.height, width=camera.width)
+        try:
+            self._renderer = mujoco.Renderer(m, height=camera.height, width=camera.width)
+        except mujoco.FatalError as e:
+            raise RuntimeError(
+                "the observation scene cannot render: set MUJOCO_GL=egl (a GPU) or "
+                "MUJOCO_GL=osmesa (Mesa's software renderer, Debian's libosmesa6) before Python "
+                f"imports mujoco ({e})"
+            ) from None
         self._options = {}
         for occluders in (False, True):
             option = mujoco.MjvOption()

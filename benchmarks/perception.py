@@ -1,0 +1,114 @@
+"""Times the perception experiment stage by stage: sweeps, renders, tracker updates, confidences,
+scores and world executions, per trial and per view; writes the raw numbers as JSON.
+
+One command runs the whole experiment (any config of `evaluation.perception.experiment`) and
+reports, besides the results it writes to `--results`, CPU and wall seconds of each stage, so that
+the budget of a full run can be planned from a reduced one:
+
+    MUJOCO_GL=osmesa python benchmarks/perception.py --out timings.json --seeds 0 --tuning-seeds 100 \
+        --trials 1,2,2 --ycb ../shared/ycb                   # 5 trials per object and seed
+    MUJOCO_GL=egl python benchmarks/perception.py --out gpu.json --gpu   # the full run on a GPU
+
+`--gpu` selects the full-size run: MJX (warp) physics, the default 5 + 1 seeds, 20 trials per
+object and seed, and the tracker at GPU size (`--translations 128`, every likelihood chunk at once).
+"""
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import resource
+import time
+
+import jax
+
+from taskpose_mjx.evaluation.perception import experiment as ex
+from taskpose_mjx.scene import SimConfig
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", required=True, help="JSON file of the raw timings")
+    parser.add_argument("--results", default=None, help="results folder (default: beside --out)")
+    parser.add_argument("--objects", default=",".join(ex.default_config().objects))
+    parser.add_argument("--seeds", default="0,1,2,3,4")
+    parser.add_argument("--tuning-seeds", default="100")
+    parser.add_argument("--trials", default="4,8,8", help="trials at 0 %%, 30 %%, 50 %% occlusion")
+    parser.add_argument("--ycb", default=None, help="folder of the real YCB meshes (world)")
+    parser.add_argument("--coacd-cache", default=None)
+    parser.add_argument("--maps", default="maps/grasp_cpu")
+    parser.add_argument("--translations", type=int, default=None)
+    parser.add_argument("--gpu", action="store_true", help="MJX physics, tracker at GPU size")
+    args = parser.parse_args()
+
+    base = ex.default_config()
+    counts = [int(n) for n in args.trials.split(",")]
+    perception = base.perception
+    sim = base.sim
+    if args.gpu:
+        sim = SimConfig(backend="mjx", impl="auto", batch_size=4096)
+        tracker = dataclasses.replace(
+            perception.tracker,
+            translations=args.translations or 128,
+            points=256,
+            model_points=256,
+            likelihood=dataclasses.replace(perception.tracker.likelihood, chunk=128),
+        )
+        perception = dataclasses.replace(perception, tracker=tracker)
+    elif args.translations:
+        tracker = dataclasses.replace(perception.tracker, translations=args.translations)
+        perception = dataclasses.replace(perception, tracker=tracker)
+    results_dir = args.results or os.path.join(
+        os.path.dirname(os.path.abspath(args.out)), "results"
+    )
+    config = dataclasses.replace(
+        base,
+        objects=tuple(args.objects.split(",")),
+        occlusions=tuple(zip((0.0, 0.3, 0.5), counts, strict=True)),
+        seeds=tuple(int(s) for s in args.seeds.split(",")),
+        tuning_seeds=tuple(int(s) for s in args.tuning_seeds.split(",") if s),
+        perception=perception,
+        sim=sim,
+        world=dataclasses.replace(base.world, ycb_dir=args.ycb, coacd_cache=args.coacd_cache),
+        maps_dir=args.maps,
+        results_dir=results_dir,
+    )
+    cpu0 = time.process_time()
+    wall0 = time.perf_counter()
+    results = ex.run(config)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    trials = len(config.objects) * (len(config.seeds) + len(config.tuning_seeds)) * sum(counts)
+    stages: dict[str, float] = {}
+    for key, value in results.timings.items():
+        stage = key.split("/")[0]
+        stages[stage] = stages.get(stage, 0.0) + value
+    out = {
+        "host": platform.node(),
+        "devices": [str(d) for d in jax.devices()],
+        "config": {
+            "objects": config.objects,
+            "occlusions": config.occlusions,
+            "seeds": config.seeds,
+            "tuning_seeds": config.tuning_seeds,
+            "translations": config.perception.tracker.translations,
+            "sim": dataclasses.asdict(config.sim),
+            "world": dataclasses.asdict(config.world),
+        },
+        "trials": trials,
+        "views": trials * config.perception.scene.viewpoints.views,
+        "wall_s": time.perf_counter() - wall0,
+        "cpu_s_main": time.process_time() - cpu0,
+        "cpu_s_children": children.ru_utime + children.ru_stime,
+        "stages_wall_s": stages,
+        "timings": results.timings,
+        "per_trial_s": {k: v / trials for k, v in stages.items() if k not in ("sweep", "total")},
+    }
+    with open(args.out, "w") as f:
+        json.dump(out, f, indent=1)
+    print(json.dumps({k: out[k] for k in ("trials", "wall_s", "cpu_s_main", "cpu_s_children")}))
+    print(json.dumps(out["per_trial_s"], indent=1))
+
+
+if __name__ == "__main__":
+    main()

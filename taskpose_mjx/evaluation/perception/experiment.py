@@ -1,0 +1,803 @@
+"""The grasp decision experiment on the perception loop: rendered views, a tracker, a world that
+differs from the map, seeds, intervals and paired tests.
+
+Per object:
+
+1. **Map.** The acceptance map is swept (or resumed) on the procedural stand-in with nominal
+   physics (`maps_dir/<object>.zarr`).
+2. **Trials.** For every seed (the table's and the tuning seeds) and trial of the plan (4 at 0 %,
+   8 at about 30 %, 8 at about 50 % first-view occlusion), the perception loop renders the world's
+   mesh from eight viewpoints and the tracker follows it (`loop.PerceptionLoop`). At every view
+   each method's score is recorded: Ours the success probability of the tracker's posterior
+   against the map, VC the tracker's confidence, every GU reduction its p-value, BE 1.
+3. **World.** The estimate of *every* view is executed: its true error `inv(estimate) @ truth` is
+   simulated by the task's public simulator on the world's object (the real YCB mesh when
+   `world.ycb_dir` is set, else the stand-in), with friction, mass and grip force of one of
+   `world.draws` physics draws (`sweep.physics_draws`, uniform within `±world.spread`; the draw is
+   fixed per trial so that every method meets the same world). Executing every view makes every
+   threshold's outcome known, so the success-failure curves need no further simulation; the
+   map's verdict on the same true error (its cell's acceptance) is kept beside the outcome.
+4. **Decisions.** A method executes at the first view whose score reaches its threshold. Two sets
+   of thresholds: the paper's (Ours 0.6, VC 0.7, GU 0.05) and thresholds tuned on the tuning seeds
+   (the most successes with at most `tune_max_failure_rate` failures per trial), which the table
+   seeds never see.
+
+`run(config)` returns the `Results` and writes `table_grasp.csv` (per method and object, counts
+over the table seeds with Wilson 95 % intervals and the seed count), `trials_grasp.csv` (one row per
+method, trial and view), `comparisons_grasp.csv` (Ours against each baseline on the same trials:
+exact McNemar and a paired bootstrap), `table_grasp.md` and the figures.
+"""
+
+import csv
+import dataclasses
+import math
+import time
+import types
+import typing
+import zlib
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from taskpose_mjx import objects, simulate
+from taskpose_mjx.acceptance_map import open_acceptance
+from taskpose_mjx.evaluation import statistics
+from taskpose_mjx.evaluation.perception import decisions
+from taskpose_mjx.evaluation.perception.loop import PerceptionConfig, PerceptionLoop
+from taskpose_mjx.grid import ErrorGrid
+from taskpose_mjx.scene import SimConfig
+from taskpose_mjx.se3 import pose_from_error
+from taskpose_mjx.success_probability import success_probability
+from taskpose_mjx.sweep import RandomizeConfig, physics_draws, run_sweep
+from taskpose_mjx.tasks import grasp
+
+SUCCESS, UNSTABLE = 2, 3
+# The seed paper's Table I (100 trials per method): successes (unstable), failures.
+PAPER = {"Ours": (91, 19, 6), "GU": (75, 21, 16), "VC": (72, 24, 28), "BE": (58, 14, 42)}
+BASE_METHODS = ("Ours", "GU", "VC", "BE")
+_R10 = math.radians(10.0)
+TABLE_COLUMNS = (
+    "method",
+    "thresholds",
+    "threshold",
+    "object",
+    "trials",
+    "attempts",
+    "successes",
+    "unstable",
+    "failures",
+    "avg_views",
+    "successes_ci_low",
+    "successes_ci_high",
+    "failures_ci_low",
+    "failures_ci_high",
+    "seeds",
+)
+TRIAL_COLUMNS = (
+    "method",
+    "thresholds",
+    "seed",
+    "object",
+    "trial",
+    "level",
+    "view",
+    "true_occlusion",
+    "tracker_confidence",
+    "p_success",
+    "score",
+    "threshold",
+    "executes",
+    "true_error",
+    "map_accepts",
+    "outcome",
+    "draw",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class Thresholds:
+    """The paper's thresholds.
+
+    Attributes:
+      ours: Ours executes at a success probability of at least this.
+      vc: VC at a tracker confidence of at least this.
+      gu: GU at a Henze-Zirkler p-value of at least this.
+    """
+
+    ours: float = 0.6
+    vc: float = 0.7
+    gu: float = 0.05
+
+
+@dataclasses.dataclass(frozen=True)
+class WorldConfig:
+    """Where the grasps are executed.
+
+    Attributes:
+      ycb_dir: a folder holding the YCB meshes as `<id>/textured.obj` (`objects.YCB_IDS`), rendered
+        and executed in place of the stand-ins; None keeps the stand-ins (the map's own objects).
+      coacd_cache: the CoACD cache of the real meshes' collision hulls (default cache when None).
+      draws: physics draws (friction, mass, grip force); draw 0 is the nominal physics.
+      spread: each drawn parameter is the nominal one times `U(1 - spread, 1 + spread)`.
+      seed: seed of the draws.
+    """
+
+    ycb_dir: str | None = None
+    coacd_cache: str | None = None
+    draws: int = 8
+    spread: float = 0.2
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.draws < 1:
+            raise ValueError(f"world.draws must be at least 1, got {self.draws}")
+        if not 0.0 <= self.spread < 1.0:
+            raise ValueError(f"world.spread must lie in [0, 1), got {self.spread}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ExperimentConfig:
+    """The experiment (module docstring).
+
+    Attributes:
+      objects: the objects.
+      occlusions: `(level, trials)` per object and seed: the paper's 4 at 0, 8 at 0.3, 8 at 0.5.
+      seeds: the seeds of the table (each a run of every trial of the plan).
+      tuning_seeds: the seeds the tuned thresholds are chosen on (never in the table).
+      perception: the perception loop (scene, sensor, tracker).
+      thresholds: the paper's thresholds.
+      gu: GU's reductions; the first is the table's GU, the others are reported beside it.
+      ours_p_thres: Ours drops error cells at or below this probability.
+      count_unstable: whether the map counts unstable successes as accepted.
+      tune_max_failure_rate: the tuned threshold of a method gives the most successes on the
+        tuning seeds with at most this many failures per trial.
+      grid: the maps' error grid (the CPU grid of the synthetic experiment by default).
+      sim: how grasps are simulated (sweeps and executions).
+      world: where the grasps are executed.
+      maps_dir: maps are cached at `maps_dir/<object>.zarr`.
+      sdf_cache: the tracker models' SDF cache (default cache when None).
+      results_dir: where the tables and figures go; nothing is written when empty.
+      progress: progress bars.
+    """
+
+    objects: tuple[str, ...] = objects.PROCEDURAL_OBJECTS
+    occlusions: tuple[tuple[float, int], ...] = ((0.0, 4), (0.3, 8), (0.5, 8))
+    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
+    tuning_seeds: tuple[int, ...] = (100,)
+    perception: PerceptionConfig = PerceptionConfig()
+    thresholds: Thresholds = Thresholds()
+    gu: tuple[decisions.GUReduction, ...] = (
+        decisions.GUReduction(100, "logmap", True),
+        decisions.GUReduction(500, "logmap", True),
+        decisions.GUReduction(500, "euler", False),
+        decisions.GUReduction(500, "translation", True),
+    )
+    ours_p_thres: float = 0.0
+    count_unstable: bool = True
+    tune_max_failure_rate: float = 0.05
+    grid: ErrorGrid = ErrorGrid((0.02, 0.02, 0.01), 0.01, (_R10, _R10, math.pi), _R10)
+    sim: SimConfig = SimConfig(backend="native", batch_size=512)
+    world: WorldConfig = WorldConfig()
+    maps_dir: str = "maps/grasp_cpu"
+    sdf_cache: str | None = None
+    results_dir: str = "results"
+    progress: bool = True
+
+    def __post_init__(self):
+        unknown = [o for o in self.objects if o not in objects.PROCEDURAL_OBJECTS]
+        if unknown or not self.objects:
+            raise ValueError(
+                f"objects must be some of {list(objects.PROCEDURAL_OBJECTS)}, got {unknown}"
+            )
+        if not self.seeds:
+            raise ValueError("the experiment needs at least one table seed")
+        if set(self.seeds) & set(self.tuning_seeds):
+            raise ValueError("tuning seeds must differ from the table's seeds")
+        if not self.gu:
+            raise ValueError("GU needs at least one reduction")
+        if not self.occlusions or any(n < 0 or not 0 <= lv <= 0.9 for lv, n in self.occlusions):
+            raise ValueError("occlusions must be (level in [0, 0.9], trials >= 0) pairs")
+
+    @property
+    def methods(self) -> tuple[str, ...]:
+        """Every method: Ours, each GU reduction, VC, BE."""
+        return ("Ours", *(g.name for g in self.gu), "VC", "BE")
+
+
+def default_config() -> ExperimentConfig:
+    """The experiment of the seed paper on the perception loop: 5 objects x 20 trials x 5 seeds."""
+    return ExperimentConfig()
+
+
+def config_from_dict(d: Mapping[str, Any]) -> ExperimentConfig:
+    """Builds the config from plain nested mappings (a resolved Hydra config).
+
+    Nested sections are mappings of their dataclass's fields, `grid` of `t_limits, t_step,
+    r_limits, r_step`, `gu` a list of `{samples, parametrisation, dequantize}`; lists become tuples;
+    missing fields take their defaults.
+
+    Raises:
+      ValueError: on an unknown key (named with its section) or a bad value.
+    """
+    return _build(ExperimentConfig, d, "experiment")
+
+
+def _build(cls: type, d: Any, section: str) -> Any:
+    if cls is ErrorGrid:
+        keys = ("t_limits", "t_step", "r_limits", "r_step")
+        if not isinstance(d, Mapping) or set(d) != set(keys):
+            raise ValueError(f"{section} needs exactly the keys {list(keys)}")
+        return ErrorGrid(tuple(d["t_limits"]), d["t_step"], tuple(d["r_limits"]), d["r_step"])
+    if not isinstance(d, Mapping):
+        raise ValueError(f"{section} must be a mapping, got {d!r}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(d) - names)
+    if unknown:
+        raise ValueError(f"unknown {section} config keys: {unknown}")
+    values = {k: _value(hints[k], v, f"{section}.{k}") for k, v in d.items()}
+    try:
+        return cls(**values)
+    except TypeError as e:
+        raise ValueError(f"bad {section} config: {e}") from None
+
+
+def _value(hint: Any, v: Any, section: str) -> Any:
+    if dataclasses.is_dataclass(hint) or hint is ErrorGrid:
+        return _build(hint, v, section)
+    origin = typing.get_origin(hint)
+    if origin is tuple and isinstance(v, Sequence) and not isinstance(v, str):
+        args = typing.get_args(hint)
+        item = args[0] if len(args) == 2 and args[1] is Ellipsis else None
+        if item is not None:
+            return tuple(_value(item, x, section) for x in v)
+        return tuple(_value(a, x, section) for a, x in zip(args, v, strict=True))
+    if origin in (typing.Union, types.UnionType):
+        inner = [a for a in typing.get_args(hint) if a is not type(None)]
+        return None if v is None else _value(inner[0], v, section)
+    return v
+
+
+def trial_plan(config: ExperimentConfig) -> list[tuple[int, float]]:
+    """`(trial index, occlusion level)` of each trial of one object and seed, in order."""
+    levels = [level for level, n in config.occlusions for _ in range(n)]
+    return list(enumerate(levels))
+
+
+def trial_entropy(seed: int, object_name: str, k: int) -> tuple[int, int, int]:
+    """The entropy of trial `k` of an object under a seed, whichever objects a run includes."""
+    return (seed, zlib.crc32(object_name.encode()), k)
+
+
+@dataclasses.dataclass(frozen=True)
+class ViewRecord:
+    """One view of one trial, as every method saw it, and its execution in the world.
+
+    Attributes:
+      seed, object, trial, level: which trial (level: the requested first-view occlusion).
+      view: 1-based.
+      true_occlusion: measured from the rendered masks.
+      confidence: the tracker's confidence (VC's score).
+      scores: every method's score at this view.
+      true_error: the estimate's true error 6-vector.
+      map_accepts: the map's verdict on that error (its cell's acceptance).
+      code: the outcome of executing this view's estimate in the world.
+      draw: the trial's physics draw.
+    """
+
+    seed: int
+    object: str
+    trial: int
+    level: float
+    view: int
+    true_occlusion: float
+    confidence: float
+    scores: dict[str, float]
+    true_error: tuple[float, ...]
+    map_accepts: bool
+    code: int
+    draw: int
+
+
+@dataclasses.dataclass(frozen=True)
+class Row:
+    """One line of the table: a method under a set of thresholds, over the table seeds."""
+
+    method: str
+    thresholds: str
+    threshold: float
+    object: str
+    trials: int
+    attempts: int
+    successes: int
+    unstable: int
+    failures: int
+    avg_views: float
+    successes_ci_low: float
+    successes_ci_high: float
+    failures_ci_low: float
+    failures_ci_high: float
+    seeds: int
+
+
+@dataclasses.dataclass(frozen=True)
+class Results:
+    """The experiment's outcome.
+
+    Attributes:
+      config: the config it ran.
+      views: every view record (table and tuning seeds).
+      thresholds: per threshold set (`paper`, `tuned`), each method's threshold.
+      rows: the table.
+      comparisons: Ours against each baseline, per threshold set and outcome.
+      timings: seconds per stage.
+      sweeps: each object's sweep summary line.
+    """
+
+    config: ExperimentConfig
+    views: tuple[ViewRecord, ...]
+    thresholds: dict[str, dict[str, float]]
+    rows: tuple[Row, ...]
+    comparisons: tuple[statistics.PairedComparison, ...]
+    timings: dict[str, float]
+    sweeps: dict[str, str]
+
+    def row(self, method: str, thresholds: str = "paper", object_name: str = "all") -> Row:
+        """The row of a method (and threshold set and object)."""
+        return next(
+            r
+            for r in self.rows
+            if (r.method, r.thresholds, r.object) == (method, thresholds, object_name)
+        )
+
+
+def _trials(views: Sequence[ViewRecord]) -> dict[tuple, list[ViewRecord]]:
+    out: dict[tuple, list[ViewRecord]] = {}
+    for v in views:
+        out.setdefault((v.seed, v.object, v.trial), []).append(v)
+    for vs in out.values():
+        vs.sort(key=lambda r: r.view)
+    return out
+
+
+def outcomes(
+    views: Sequence[ViewRecord], method: str, threshold: float
+) -> dict[tuple, tuple[int, int]]:
+    """Per trial `(view executed at, code)`; `(0, 0)` when the method abandons it."""
+    out = {}
+    for key, vs in _trials(views).items():
+        v = decisions.first_execution([r.scores[method] for r in vs], threshold)
+        out[key] = (v, vs[v - 1].code if v else 0)
+    return out
+
+
+def tune(
+    views: Sequence[ViewRecord], method: str, max_failure_rate: float, fallback: float
+) -> float:
+    """The threshold with the most successes and at most `max_failure_rate` failures per trial
+    (ties: the lower threshold); `fallback` when no views are given."""
+    if not views:
+        return fallback
+    candidates = sorted({r.scores[method] for r in views} | {fallback})
+    best = None
+    for t in candidates:
+        res = outcomes(views, method, t).values()
+        n = len(res)
+        s = sum(c in (SUCCESS, UNSTABLE) for v, c in res if v)
+        f = sum(c not in (SUCCESS, UNSTABLE) for v, c in res if v)
+        key = (f <= max_failure_rate * n, s if f <= max_failure_rate * n else -f)
+        if best is None or key > best[0]:
+            best = (key, t)
+    return float(best[1])
+
+
+def _row(
+    views: Sequence[ViewRecord],
+    method: str,
+    label: str,
+    threshold: float,
+    scope: str,
+    seeds: int,
+) -> Row:
+    res = list(outcomes(views, method, threshold).values())
+    done = [(v, c) for v, c in res if v]
+    s = sum(c in (SUCCESS, UNSTABLE) for _, c in done)
+    f = len(done) - s
+    s_ci = statistics.proportion_interval(s, len(res))
+    f_ci = statistics.proportion_interval(f, len(res))
+    return Row(
+        method=method,
+        thresholds=label,
+        threshold=threshold,
+        object=scope,
+        trials=len(res),
+        attempts=len(done),
+        successes=s,
+        unstable=sum(c == UNSTABLE for _, c in done),
+        failures=f,
+        avg_views=float(np.mean([v for v, _ in done])) if done else float("nan"),
+        successes_ci_low=s_ci[0] * len(res),
+        successes_ci_high=s_ci[1] * len(res),
+        failures_ci_low=f_ci[0] * len(res),
+        failures_ci_high=f_ci[1] * len(res),
+        seeds=seeds,
+    )
+
+
+def summarise(
+    config: ExperimentConfig, views: Sequence[ViewRecord]
+) -> tuple[dict[str, dict[str, float]], tuple[Row, ...], tuple[statistics.PairedComparison, ...]]:
+    """Thresholds (paper and tuned), the table rows and the paired comparisons of the views."""
+    table = [v for v in views if v.seed in config.seeds]
+    tuning = [v for v in views if v.seed in config.tuning_seeds]
+    paper = {"Ours": config.thresholds.ours, "VC": config.thresholds.vc, "BE": 0.0}
+    paper |= {g.name: config.thresholds.gu for g in config.gu}
+    tuned = {
+        m: (tune(tuning, m, config.tune_max_failure_rate, t) if m != "BE" else 0.0)
+        for m, t in paper.items()
+    }
+    sets = {"paper": paper, "tuned": tuned}
+    rows, comparisons = [], []
+    n_seeds = len({v.seed for v in table})
+    for label, thresholds in sets.items():
+        for scope in (*config.objects, "all"):
+            scoped = [v for v in table if scope in ("all", v.object)]
+            for m in config.methods:
+                rows.append(_row(scoped, m, label, thresholds[m], scope, n_seeds))
+        ours = outcomes(table, "Ours", thresholds["Ours"])
+        keys = sorted(ours)
+        for m in config.methods[1:]:
+            other = outcomes(table, m, thresholds[m])
+            for outcome in ("success", "failure"):
+
+                def hit(res, key, outcome=outcome):
+                    v, c = res[key]
+                    good = c in (SUCCESS, UNSTABLE)
+                    return bool(v) and (good if outcome == "success" else not good)
+
+                a = np.array([hit(ours, k) for k in keys])
+                b = np.array([hit(other, k) for k in keys])
+                c = statistics.compare("Ours", m, outcome, a, b)
+                comparisons.append(dataclasses.replace(c, method=f"Ours ({label})"))
+    return sets, tuple(rows), tuple(comparisons)
+
+
+def _world_object(config: ExperimentConfig, name: str) -> objects.ObjectConfig:
+    base = objects.default_config(name)
+    if config.world.ycb_dir is None:
+        return base
+    mesh = Path(config.world.ycb_dir).expanduser() / objects.YCB_IDS[name] / "textured.obj"
+    if not mesh.is_file():
+        raise ValueError(f"world.ycb_dir has no mesh for {name}: {mesh} is missing")
+    return dataclasses.replace(base, mesh=str(mesh))
+
+
+def _map_verdicts(acceptance: Any, config: ExperimentConfig, errors: np.ndarray) -> np.ndarray:
+    """Whether the map accepts each true error: its cell's acceptance (outside the grid: no)."""
+    import jax
+
+    poses = jax.numpy.asarray(pose_from_error(errors), jax.numpy.float32)
+    eye = jax.numpy.eye(4)
+    one = jax.jit(jax.vmap(lambda p: success_probability(acceptance, config.grid, eye, p[None])))
+    return np.asarray(one(poses)) > 0.5
+
+
+def _execute(
+    config: ExperimentConfig,
+    name: str,
+    errors: np.ndarray,
+    draws: np.ndarray,
+) -> np.ndarray:
+    """Outcome codes of true errors executed in the world, each under its physics draw."""
+    world = dataclasses.replace(
+        grasp.default_config(name), object=_world_object(config, name), sim=config.sim
+    )
+    configs, _ = physics_draws(
+        world,
+        RandomizeConfig(n=config.world.draws, seed=config.world.seed, spread=config.world.spread),
+    )
+    codes = np.zeros(len(errors), np.uint8)
+    for k, cfg in enumerate(configs):
+        idx = np.flatnonzero(draws == k)
+        if not len(idx):
+            continue
+        obj = objects.load_object(cfg.object, config.world.coacd_cache)
+        batch = min(len(idx), config.sim.batch_size)
+        sim_cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, batch_size=batch))
+        simulator = simulate.make_simulator(sim_cfg, obj)
+        try:
+            e = errors[idx]
+            padded = np.concatenate([e, np.repeat(e[:1], -len(e) % batch, axis=0)])
+            thunks = [
+                simulator.dispatch(padded[i : i + batch]) for i in range(0, len(padded), batch)
+            ]
+            codes[idx] = np.concatenate([t() for t in thunks])[: len(e)]
+        finally:
+            simulator.close()
+    return codes
+
+
+def run(config: ExperimentConfig) -> Results:
+    """Runs the experiment (module docstring) and writes its outputs to `config.results_dir`.
+
+    Raises:
+      AcceptanceMapError: when a cached map was swept with another grid or task config.
+      ValueError: when `world.ycb_dir` lacks an object's mesh.
+    """
+    from tqdm.auto import tqdm
+
+    start = time.perf_counter()
+    timings: dict[str, float] = {}
+    sweeps: dict[str, str] = {}
+    records: list[ViewRecord] = []
+    seeds = (*config.tuning_seeds, *config.seeds)
+    plan = trial_plan(config)
+    bar = tqdm(
+        total=len(config.objects) * len(seeds) * len(plan),
+        desc="perception trials",
+        unit="trial",
+        disable=not config.progress,
+    )
+    try:
+        for name in config.objects:
+            t0 = time.perf_counter()
+            cfg = dataclasses.replace(grasp.default_config(name), sim=config.sim)
+            simulator = simulate.make_simulator(cfg)
+            try:
+                store = Path(config.maps_dir) / f"{name}.zarr"
+                summary = run_sweep(store, config.grid, simulator, cfg, progress=config.progress)
+            finally:
+                simulator.close()
+            sweeps[name] = summary.line()
+            acceptance = open_acceptance(store).acceptance(config.count_unstable)
+            timings[f"sweep/{name}"] = time.perf_counter() - t0
+
+            world_cfg = _world_object(config, name)
+            vertices, faces, _ = objects.load_mesh(world_cfg)
+            pending = []
+            t0 = time.perf_counter()
+            with PerceptionLoop(
+                name, (vertices, faces), cfg=config.perception, sdf_cache=config.sdf_cache
+            ) as perception:
+                timings[f"setup/{name}"] = time.perf_counter() - t0
+                for seed in seeds:
+                    for k, level in plan:
+                        entropy = trial_entropy(seed, name, k)
+                        trial = perception.run(level, entropy)
+                        for stage, dt in trial.timings.items():
+                            timings[f"{stage}/{name}"] = timings.get(f"{stage}/{name}", 0.0) + dt
+                        t1 = time.perf_counter()
+                        draw = int(
+                            np.random.default_rng((*entropy, 1)).integers(config.world.draws)
+                        )
+                        for v, view in enumerate(trial.views):
+                            scores = {
+                                "Ours": decisions.score_rotation_set(
+                                    acceptance, config.grid, view.posterior, config.ours_p_thres
+                                ),
+                                "VC": view.confidence,
+                                "BE": 1.0,
+                            }
+                            view_seed = int(
+                                np.random.SeedSequence((*entropy, v)).generate_state(1)[0]
+                            )
+                            jitter = config.perception.tracker.jitter
+                            for g in config.gu:
+                                scores[g.name] = decisions.gu_score(
+                                    view.posterior, g, view_seed, jitter
+                                )
+                            pending.append(
+                                dict(
+                                    seed=seed,
+                                    object=name,
+                                    trial=k,
+                                    level=level,
+                                    view=v + 1,
+                                    true_occlusion=view.true_occlusion,
+                                    confidence=view.confidence,
+                                    scores=scores,
+                                    true_error=tuple(float(e) for e in trial.true_error(v)),
+                                    draw=draw,
+                                )
+                            )
+                        timings[f"score/{name}"] = (
+                            timings.get(f"score/{name}", 0.0) + time.perf_counter() - t1
+                        )
+                        bar.update(1)
+            t0 = time.perf_counter()
+            errors = np.array([p["true_error"] for p in pending])
+            verdicts = _map_verdicts(acceptance, config, errors)
+            codes = _execute(config, name, errors, np.array([p["draw"] for p in pending]))
+            timings[f"execute/{name}"] = time.perf_counter() - t0
+            records += [
+                ViewRecord(map_accepts=bool(a), code=int(c), **p)
+                for p, a, c in zip(pending, verdicts, codes, strict=True)
+            ]
+    finally:
+        bar.close()
+    thresholds, rows, comparisons = summarise(config, records)
+    timings["total"] = time.perf_counter() - start
+    results = Results(config, tuple(records), thresholds, rows, comparisons, timings, sweeps)
+    if config.results_dir:
+        write_results(results, config.results_dir)
+    return results
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.4g}"
+
+
+def write_results(results: Results, out_dir: str | Path) -> None:
+    """Writes `table_grasp.csv`, `trials_grasp.csv`, `comparisons_grasp.csv`, `table_grasp.md`,
+    `table_grasp.png` and `thresholds_grasp.png`.
+
+    Args:
+      results: the experiment's results.
+      out_dir: the folder (created).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "table_grasp.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(TABLE_COLUMNS)
+        for r in results.rows:
+            writer.writerow(
+                [_fmt(v) if isinstance(v, float) else v for v in dataclasses.astuple(r)]
+            )
+    config = results.config
+    with open(out / "trials_grasp.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(TRIAL_COLUMNS)
+        trials = _trials(results.views)
+        for label, thresholds in results.thresholds.items():
+            for m in config.methods:
+                t = thresholds[m]
+                for vs in trials.values():
+                    first = decisions.first_execution([r.scores[m] for r in vs], t)
+                    for r in vs:
+                        writer.writerow(
+                            [
+                                m,
+                                label,
+                                r.seed,
+                                r.object,
+                                r.trial,
+                                r.level,
+                                r.view,
+                                _fmt(r.true_occlusion),
+                                _fmt(r.confidence),
+                                _fmt(r.scores["Ours"]),
+                                _fmt(r.scores[m]),
+                                _fmt(t),
+                                int(r.view == first),
+                                " ".join(f"{e:.4g}" for e in r.true_error),
+                                int(r.map_accepts),
+                                r.code,
+                                r.draw,
+                            ]
+                        )
+    with open(out / "comparisons_grasp.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        fields = [x.name for x in dataclasses.fields(statistics.PairedComparison)]
+        writer.writerow(fields)
+        for c in results.comparisons:
+            writer.writerow(
+                [
+                    _fmt(getattr(c, k)) if isinstance(getattr(c, k), float) else getattr(c, k)
+                    for k in fields
+                ]
+            )
+    (out / "table_grasp.md").write_text(markdown(results))
+    from taskpose_mjx.evaluation.perception import figures
+
+    figures.decision_counts(results, PAPER).savefig(out / "table_grasp.png", dpi=110)
+    figures.threshold_curves(results).savefig(out / "thresholds_grasp.png", dpi=110)
+
+
+def disagreement(views: Sequence[ViewRecord]) -> dict[str, int]:
+    """How the map's verdict and the executed outcome of the same true errors compare."""
+    ok = np.array([v.code in (SUCCESS, UNSTABLE) for v in views], bool)
+    acc = np.array([v.map_accepts for v in views], bool)
+    return {
+        "views": len(views),
+        "map accepts, world succeeds": int((acc & ok).sum()),
+        "map accepts, world fails": int((acc & ~ok).sum()),
+        "map rejects, world succeeds": int((~acc & ok).sum()),
+        "map rejects, world fails": int((~acc & ~ok).sum()),
+    }
+
+
+def _ci(low: float, high: float) -> str:
+    return f"[{low:.0f}, {high:.0f}]"
+
+
+def markdown(results: Results) -> str:
+    """The tables of RESULTS.md: per method, successes (unstable) and failures with 95 %
+    intervals over the table seeds, per object and in total, the paper's beside ours; GU over its
+    reductions; the paired comparisons; the map against the world; Ours's calibration."""
+    config = results.config
+    table = [v for v in results.views if v.seed in config.seeds]
+    lines = []
+    for label in ("paper", "tuned"):
+        th = results.thresholds[label]
+        head = ["Method", "threshold", *(o.replace("_", " ") for o in config.objects)]
+        head += ["Total S (U)", "S 95 % CI", "Total F", "F 95 % CI", "Abandoned", "Avg views"]
+        head += ["Paper S (U)", "Paper F"]
+        lines += [f"**Thresholds: {label}**", "", "| " + " | ".join(head) + " |"]
+        lines.append("|" + "---|" * len(head))
+        for m in config.methods:
+            cells = [m, f"{th[m]:.3g}"]
+            for o in config.objects:
+                r = results.row(m, label, o)
+                cells.append(f"{r.successes} ({r.unstable}) / {r.failures}")
+            r = results.row(m, label)
+            base = "GU" if m.startswith("GU") else m
+            ps = PAPER[base] if m in BASE_METHODS or m == config.gu[0].name else None
+            cells += [
+                f"{r.successes} ({r.unstable})",
+                _ci(r.successes_ci_low, r.successes_ci_high),
+                str(r.failures),
+                _ci(r.failures_ci_low, r.failures_ci_high),
+                str(r.trials - r.attempts),
+                f"{r.avg_views:.2f}",
+                f"{ps[0]} ({ps[1]})" if ps else "",
+                str(ps[2]) if ps else "",
+            ]
+            lines.append("| " + " | ".join(cells) + " |")
+        n = results.row("BE", label).trials
+        lines += [
+            "",
+            f"{n} trials per method ({len(config.seeds)} seeds x {n // len(config.seeds)}).",
+        ]
+        lines.append("")
+    lines += [
+        "**Ours against each baseline on the same trials** (exact McNemar p; paired bootstrap 95 % interval of the difference in rate)",
+        "",
+    ]
+    lines.append(
+        "| thresholds | baseline | outcome | Ours only | baseline only | p | difference | 95 % CI |"
+    )
+    lines.append("|---|---|---|---|---|---|---|---|")
+    for c in results.comparisons:
+        lines.append(
+            f"| {c.method[6:-1]} | {c.baseline} | {c.outcome} | {c.method_only} | {c.baseline_only} "
+            f"| {c.p_value:.2g} | {c.difference:+.3f} | [{c.ci_low:+.3f}, {c.ci_high:+.3f}] |"
+        )
+    d = disagreement(table)
+    executed = []
+    for th in results.thresholds.values():
+        for m in config.methods:
+            for key, (v, _) in outcomes(table, m, th[m]).items():
+                if v:
+                    executed.append(_trials(table)[key][v - 1])
+    de = disagreement(executed) if executed else None
+    lines += [
+        "",
+        "**The map against the world** (the same true errors: map verdict on the stand-in with nominal physics, outcome in the world)",
+        "",
+    ]
+    lines.append(
+        "| views | map accepts, world succeeds | map accepts, world fails | map rejects, world succeeds | map rejects, world fails | disagree |"
+    )
+    lines.append("|---|---|---|---|---|---|")
+    for what, dd in (("every view", d), ("executions", de)):
+        if dd:
+            dis = dd["map accepts, world fails"] + dd["map rejects, world succeeds"]
+            lines.append(
+                f"| {what} ({dd['views']}) | {dd['map accepts, world succeeds']} | "
+                f"{dd['map accepts, world fails']} | {dd['map rejects, world succeeds']} | "
+                f"{dd['map rejects, world fails']} | {dis / max(dd['views'], 1):.1%} |"
+            )
+    th = results.thresholds["paper"]["Ours"]
+    done = [(k, v) for k, (v, _) in outcomes(table, "Ours", th).items() if v]
+    if done:
+        trials = _trials(table)
+        p = np.mean([trials[k][v - 1].scores["Ours"] for k, v in done])
+        obs = np.mean([trials[k][v - 1].code in (SUCCESS, UNSTABLE) for k, v in done])
+        lines += [
+            "",
+            f"Ours (paper threshold) executed {len(done)} times with a mean predicted success probability of {p:.3f}; {obs:.3f} of those executions succeeded.",
+        ]
+    return "\n".join(lines) + "\n"
