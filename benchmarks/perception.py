@@ -24,6 +24,7 @@ import time
 import jax
 
 from taskpose_mjx.evaluation.perception import experiment as ex
+from taskpose_mjx.grid import ErrorGrid
 from taskpose_mjx.scene import SimConfig
 
 
@@ -39,6 +40,11 @@ def main() -> None:
     parser.add_argument("--coacd-cache", default=None)
     parser.add_argument("--maps", default="maps/grasp_cpu")
     parser.add_argument("--translations", type=int, default=None)
+    parser.add_argument(
+        "--tiny-grid",
+        action="store_true",
+        help="a 3-cell map, so that the run times the trials, not the sweeps",
+    )
     parser.add_argument("--gpu", action="store_true", help="MJX physics, tracker at GPU size")
     args = parser.parse_args()
 
@@ -72,6 +78,9 @@ def main() -> None:
         sim=sim,
         world=dataclasses.replace(base.world, ycb_dir=args.ycb, coacd_cache=args.coacd_cache),
         maps_dir=args.maps,
+        grid=ErrorGrid((0.01, 0.0, 0.0), 0.01, (0.0, 0.0, 0.0), 0.1)
+        if args.tiny_grid
+        else base.grid,
         results_dir=results_dir,
     )
     cpu0 = time.process_time()

@@ -108,3 +108,23 @@ def test_first_execution():
     assert decisions.first_execution([0.1, 0.5, 0.9, 0.95], 0.6) == 3
     assert decisions.first_execution([0.1, 0.5], 0.6) == 0
     assert decisions.first_execution([1.0, 0.0], 0.0) == 1
+
+
+def test_dropping_the_lightest_hypotheses_moves_p_by_at_most_the_tail():
+    from taskpose_mjx.distributions import from_rotation_set
+    from taskpose_mjx.success_probability import success_probability
+
+    grid = ErrorGrid(
+        (0.02, 0.02, 0.01), 0.01, (math.radians(10),) * 2 + (math.pi,), math.radians(10)
+    )
+    rng = np.random.default_rng(5)
+    acceptance = rng.random(grid.shape) < 0.5
+    post = _posterior(0.3, seed=2)
+    samples, weights = from_rotation_set(
+        post.rotations, post.rotation_probs, post.translations, post.translation_weights
+    )
+    full = float(success_probability(acceptance, grid, post.estimate, samples, weights))
+    assert decisions.score_rotation_set(acceptance, grid, post) == pytest.approx(full, abs=2e-6)
+    assert decisions.score_rotation_set(acceptance, grid, post, tail=0.0) == pytest.approx(
+        full, abs=1e-6
+    )

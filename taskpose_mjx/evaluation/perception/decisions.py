@@ -25,7 +25,6 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from taskpose_mjx import normality
-from taskpose_mjx.distributions import from_rotation_set
 from taskpose_mjx.evaluation.perception.tracker import Posterior
 from taskpose_mjx.grid import ErrorGrid
 from taskpose_mjx.success_probability import success_probability
@@ -104,27 +103,34 @@ def gu_score(
 
 
 def score_rotation_set(
-    acceptance, grid: ErrorGrid, posterior: Posterior, p_thres: float = 0.0
+    acceptance, grid: ErrorGrid, posterior: Posterior, p_thres: float = 0.0, tail: float = 1e-6
 ) -> float:
     """Ours's score: the success probability of a rotation-set posterior.
 
-    The posterior is materialised (T x R poses, `distributions.from_rotation_set`) and scored by
-    the dense kernel.
+    Until the factored kernel is on this branch, the posterior is materialised as poses and scored
+    by the dense kernel; the lightest hypotheses holding together at most `tail` of the mass are
+    dropped first (a tracker's posterior puts nearly all its mass on a few hundred of its T x R
+    hypotheses), which moves P by at most `tail`.
 
     Args:
       acceptance: `1_acc` of `grid.shape`.
       grid: the map's grid.
       posterior: the tracker's output.
       p_thres: cells at or below this probability are dropped.
+      tail: the mass that may be dropped before scoring.
     """
-    samples, weights = from_rotation_set(
-        posterior.rotations,
-        posterior.rotation_probs,
-        posterior.translations,
-        posterior.translation_weights,
-    )
+    joint = posterior.joint().reshape(-1)
+    order = np.argsort(joint)
+    dropped = np.searchsorted(np.cumsum(joint[order]), tail, side="right")
+    keep = np.sort(order[dropped:])
+    ti, ri = np.divmod(keep, len(posterior.rotations))
+    samples = np.tile(np.eye(4, dtype=np.float32), (len(keep), 1, 1))
+    samples[:, :3, :3] = posterior.rotations[ri]
+    samples[:, :3, 3] = posterior.translations[ti]
     return float(
-        success_probability(acceptance, grid, posterior.estimate, samples, weights, p_thres)
+        success_probability(
+            acceptance, grid, posterior.estimate, samples, joint[keep] / joint[keep].sum(), p_thres
+        )
     )
 
 
