@@ -6,7 +6,7 @@ reports, besides the results it writes to `--results`, CPU and wall seconds of e
 the budget of a full run can be planned from a reduced one:
 
     MUJOCO_GL=osmesa python benchmarks/perception.py --out timings.json --seeds 0 --tuning-seeds 100 \
-        --trials 1,2,2 --ycb ../shared/ycb                   # 5 trials per object and seed
+        --trials 1,2,2 --ycb ../shared/ycb --grid tiny       # 5 trials per object and seed
     MUJOCO_GL=egl python benchmarks/perception.py --out gpu.json --gpu   # the full run on a GPU
 
 `--gpu` selects the full-size run: MJX (warp) physics, the default 5 + 1 seeds, 20 trials per
@@ -16,6 +16,7 @@ object and seed, and the tracker at GPU size (`--translations 128`, every likeli
 import argparse
 import dataclasses
 import json
+import math
 import os
 import platform
 import resource
@@ -26,6 +27,13 @@ import jax
 from taskpose_mjx.evaluation.perception import experiment as ex
 from taskpose_mjx.grid import ErrorGrid
 from taskpose_mjx.scene import SimConfig
+
+_R20 = math.radians(20)
+GRIDS = {
+    "cpu": None,
+    "reduced": ErrorGrid((0.02, 0.02, 0.0), 0.01, (_R20, _R20, math.pi), _R20),
+    "tiny": ErrorGrid((0.01, 0.0, 0.0), 0.01, (0.0, 0.0, 0.0), 0.1),
+}
 
 
 def main() -> None:
@@ -41,9 +49,11 @@ def main() -> None:
     parser.add_argument("--maps", default="maps/grasp_cpu")
     parser.add_argument("--translations", type=int, default=None)
     parser.add_argument(
-        "--tiny-grid",
-        action="store_true",
-        help="a 3-cell map, so that the run times the trials, not the sweeps",
+        "--grid",
+        choices=tuple(GRIDS),
+        default="cpu",
+        help="the maps' grid: cpu (the experiment's default, 24,300 cells), reduced (4,050: tz "
+        "fixed, 20 deg rotation steps) or tiny (3 cells: times the trials, not the sweeps)",
     )
     parser.add_argument("--gpu", action="store_true", help="MJX physics, tracker at GPU size")
     args = parser.parse_args()
@@ -78,9 +88,7 @@ def main() -> None:
         sim=sim,
         world=dataclasses.replace(base.world, ycb_dir=args.ycb, coacd_cache=args.coacd_cache),
         maps_dir=args.maps,
-        grid=ErrorGrid((0.01, 0.0, 0.0), 0.01, (0.0, 0.0, 0.0), 0.1)
-        if args.tiny_grid
-        else base.grid,
+        grid=GRIDS[args.grid] or base.grid,
         results_dir=results_dir,
     )
     cpu0 = time.process_time()
