@@ -46,6 +46,11 @@ def main() -> None:
     parser.add_argument("--trials", default="4,8,8", help="trials at 0 %%, 30 %%, 50 %% occlusion")
     parser.add_argument("--ycb", default=None, help="folder of the real YCB meshes (world)")
     parser.add_argument("--coacd-cache", default=None)
+    parser.add_argument(
+        "--sdf-cache",
+        default=None,
+        help="the tracker models' SDF cache; a filled one spares a host without point-cloud-utils",
+    )
     parser.add_argument("--maps", default="maps/grasp_cpu")
     parser.add_argument("--translations", type=int, default=None)
     parser.add_argument(
@@ -63,6 +68,11 @@ def main() -> None:
     perception = base.perception
     sim = base.sim
     if args.gpu:
+        # Every physics draw builds its own simulator; they compile the same program, which the
+        # persistent cache then compiles once.
+        cache = os.path.join(os.path.dirname(os.path.abspath(args.out)), "jax_cache")
+        jax.config.update("jax_compilation_cache_dir", cache)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
         sim = SimConfig(backend="mjx", impl="auto", batch_size=4096)
         tracker = dataclasses.replace(
             perception.tracker,
@@ -88,6 +98,7 @@ def main() -> None:
         sim=sim,
         world=dataclasses.replace(base.world, ycb_dir=args.ycb, coacd_cache=args.coacd_cache),
         maps_dir=args.maps,
+        sdf_cache=args.sdf_cache,
         grid=GRIDS[args.grid] or base.grid,
         results_dir=results_dir,
     )

@@ -12,8 +12,9 @@ frame): rz over the whole circle at `yaw_step` (5°: 72 values, PoseRBPF's step)
 `±tilt_limit` at `tilt_step` (±10° at 5°: 5 x 5). 1,800 rotations in all instead of PoseRBPF's
 191,808, because the objects rest on a known table in a stable pose: their tilt is small, their
 yaw is free, and every ambiguity of these objects (a box's half-turn twin, the bowl's ring, the mug
-with its handle hidden) lives in yaw, which the grid covers fully. ±10° also covers the acceptance
-maps' tilt cells, so no mass that the scorer can tell apart is cut off.
+with its handle hidden) lives in yaw, which the grid covers fully. ±10° reaches the centres of the
+CPU maps' outer tilt cells (±10° at 10°); a tracker tilted further would be wrong about an upright
+object in any case. A GPU can afford wider tilts (`tilt_limit`) at the same cost per hypothesis.
 
 **Filter.** Per view:
 
