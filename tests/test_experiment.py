@@ -26,7 +26,16 @@ def test_evaluate_yaml_is_the_default_config():
     text = resources.files("taskpose_mjx").joinpath("conf/evaluate.yaml").read_text()
     d = yaml.safe_load(text)
     d.pop("defaults"), d.pop("hydra")
+    assert d.pop("mode") == "perception"
+    perception = d.pop("perception")
     assert experiment.config_from_dict(d) == experiment.default_config()
+    # The perception experiment's own keys, with the keys it shares with the synthetic one.
+    from taskpose_mjx.cli import PERCEPTION_SHARED_KEYS
+    from taskpose_mjx.evaluation.perception import experiment as perception_experiment
+
+    shared = {k: d[k] for k in PERCEPTION_SHARED_KEYS}
+    config = perception_experiment.config_from_dict({**shared, **perception})
+    assert config == perception_experiment.default_config()
 
 
 def test_config_refuses_unknown_keys():
