@@ -67,7 +67,7 @@ def threshold_curves(results: Any) -> Figure:
         if m == "BE":
             scores = [0.0]
         points = []
-        for t in [*scores, np.inf]:
+        for t in scores if m == "BE" else [*scores, np.inf]:
             res = list(outcomes(table, m, t).values())
             s = sum(c in (SUCCESS, UNSTABLE) for v, c in res if v)
             f = sum(c not in (SUCCESS, UNSTABLE) for v, c in res if v)
