@@ -1,5 +1,6 @@
 """Tests of the command-line edge: config validation, taskpose-score, and an end-to-end sweep."""
 
+import csv
 import subprocess
 import sys
 from pathlib import Path
@@ -211,16 +212,17 @@ def test_evaluate_runs_the_perception_loop_by_default(tmp_path):
     proc = run([*EVALUATE, *tiny], tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = tmp_path / "results"
-    table = (out / "table_grasp.csv").read_text().splitlines()
-    head = table[0].split(",")
+    with open(out / "table_grasp.csv", newline="") as f:
+        reader = csv.DictReader(f)
+        head, rows = reader.fieldnames, list(reader)
     for column in ("successes_ci_low", "successes_ci_high", "failures_ci_low", "failures_ci_high"):
         assert column in head
     assert head[-1] == "seeds"
-    rows = [dict(zip(head, r.split(","), strict=True)) for r in table[1:]]
     assert {r["method"] for r in rows} >= {"Ours", "VC", "BE", "GU[logmap,100,dq]"}
     assert all(r["trials"] == "2" and r["seeds"] == "1" for r in rows)
-    trials = (out / "trials_grasp.csv").read_text().splitlines()
-    head = trials[0].split(",")
+    with open(out / "trials_grasp.csv", newline="") as f:
+        trials = list(csv.reader(f))
+    head = trials[0]
     for column in (
         "seed",
         "true_occlusion",
