@@ -61,6 +61,9 @@ def main() -> None:
         "fixed, 20 deg rotation steps) or tiny (3 cells: times the trials, not the sweeps)",
     )
     parser.add_argument("--gpu", action="store_true", help="MJX physics, tracker at GPU size")
+    parser.add_argument(
+        "--batch-size", type=int, default=4096, help="MJX batch of --gpu (small for a CPU check)"
+    )
     args = parser.parse_args()
 
     base = ex.default_config()
@@ -73,7 +76,7 @@ def main() -> None:
         cache = os.path.join(os.path.dirname(os.path.abspath(args.out)), "jax_cache")
         jax.config.update("jax_compilation_cache_dir", cache)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-        sim = SimConfig(backend="mjx", impl="auto", batch_size=4096)
+        sim = SimConfig(backend="mjx", impl="auto", batch_size=args.batch_size)
         tracker = dataclasses.replace(
             perception.tracker,
             translations=args.translations or 128,
