@@ -24,9 +24,9 @@ import time
 
 import jax
 
-from taskpose_mjx.evaluation.perception import experiment as ex
-from taskpose_mjx.grid import ErrorGrid
-from taskpose_mjx.scene import SimConfig
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.evaluation.experiments import grasp_perception as ex
+from taskpose_mjx.sim.scenes.grasp import SimConfig
 
 _R20 = math.radians(20)
 GRIDS = {

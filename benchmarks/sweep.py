@@ -22,9 +22,9 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from taskpose_mjx.grid import ErrorGrid
-from taskpose_mjx.sweep import run_sweep
-from taskpose_mjx.tasks import grasp
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.sim.sweep import run_sweep
+from taskpose_mjx.sim.tasks import grasp
 
 STEP = math.pi / 12
 
@@ -41,7 +41,7 @@ def measure(cfg: grasp.GraspConfig, grid: ErrorGrid, out: Path) -> dict:
         t1 = time.perf_counter()
         sim.dispatch(np.zeros((sim.batch_size, 6)))()
         t2 = time.perf_counter()
-        summary = run_sweep(out, grid, sim, cfg, progress=False)
+        summary = run_sweep(out, grid, sim, progress=False)
     finally:
         sim.close()
     return {

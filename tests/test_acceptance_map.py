@@ -15,10 +15,11 @@ import xarray as xr
 from scipy.spatial.transform import Rotation
 from test_sweep import FakeConfig, FakeSimulator, fake_outcome, reference, sweep, tiny_grid
 
-from taskpose_mjx import acceptance_map
 from taskpose_mjx.cli import example_distribution_path, load_distribution
-from taskpose_mjx.success_probability import success_probability
-from taskpose_mjx.sweep import outcome_config
+from taskpose_mjx.core import acceptance_map, store_config
+from taskpose_mjx.core.distributions import from_rotation_set
+from taskpose_mjx.core.success_probability import success_probability
+from taskpose_mjx.sim.sweep import outcome_config
 
 SCORE = [
     sys.executable,
@@ -73,10 +74,10 @@ def test_layout_follows_the_design(store):
     as_floats = json.loads(json.dumps(attrs["config"]), parse_int=float)
     canonical = json.dumps(as_floats, sort_keys=True, separators=(",", ":"))
     assert attrs["config_hash"] == hashlib.sha256(canonical.encode()).hexdigest()
-    assert acceptance_map.config_hash({"a": [40, 1.5]}) == acceptance_map.config_hash(
+    assert store_config.config_hash({"a": [40, 1.5]}) == store_config.config_hash(
         {"a": [40.0, 1.5]}
     )
-    assert acceptance_map.config_hash({"a": True}) != acceptance_map.config_hash({"a": 1})
+    assert store_config.config_hash({"a": True}) != store_config.config_hash({"a": 1})
     assert "batch_size" not in attrs["config"]["task"]["sim"]  # an execution setting, not hashed
     assert attrs["config"] == outcome_config(grid, FakeConfig())
 
@@ -96,7 +97,7 @@ def test_reopened_in_a_new_process_codes_attrs_and_score_match_memory(store):
     grid = tiny_grid()
     expected = reference(grid)  # the in-memory outcomes
     code = (
-        "import hashlib, json, sys; from taskpose_mjx.acceptance_map import open_acceptance; "
+        "import hashlib, json, sys; from taskpose_mjx.core.acceptance_map import open_acceptance; "
         f"m = open_acceptance({str(store)!r}); o = m.outcome[...]; "
         "print(json.dumps({'sha': hashlib.sha256(o.tobytes()).hexdigest(), 'shape': o.shape, "
         "'complete': m.complete, 'attrs': m.attrs}))"
@@ -122,6 +123,30 @@ def test_reopened_in_a_new_process_codes_attrs_and_score_match_memory(store):
             numpy_score(accepted, grid, estimate, samples, weights), abs=1e-6
         )
         assert 0.05 < p_memory < 0.95
+
+
+def test_score_command_takes_a_rotation_set_and_scores_it_factored(store, tmp_path):
+    """An npz with rotations, rotation_probs, translations: the CLI equals the dense scorer."""
+    grid, expected = tiny_grid(), reference(tiny_grid())
+    estimate, _, _ = load_distribution(example_distribution_path())
+    rng = np.random.default_rng(0)
+    rotations = (
+        Rotation.from_matrix(estimate[:3, :3])
+        * Rotation.from_rotvec(rng.normal(size=(300, 3)) * 0.3)
+    ).as_matrix()
+    translations = estimate[:3, 3] + rng.normal(size=(12, 3)) * 0.01
+    probs, t_weights = rng.random((12, 300)), rng.random(12)
+    path = tmp_path / "rotation_set.npz"
+    np.savez(path, estimate=estimate, rotations=rotations, rotation_probs=probs,
+             translations=translations, translation_weights=t_weights)  # fmt: skip
+    out = subprocess.run(
+        [*SCORE, str(store), str(path)], capture_output=True, text=True, check=True
+    ).stdout
+    samples, weights = from_rotation_set(rotations, probs, translations, t_weights)
+    accepted = np.isin(expected, (2, 3))
+    p_dense = float(success_probability(accepted, grid, estimate, samples, weights))
+    assert float(out.split("=")[1]) == pytest.approx(p_dense, abs=1e-4)
+    assert 0.05 < p_dense < 0.95
 
 
 def test_acceptance_and_complete_follow_the_codes(tmp_path):
@@ -174,6 +199,18 @@ def test_a_newer_schema_version_is_refused(store, tmp_path):
     with pytest.raises(acceptance_map.AcceptanceMapError, match="schema_version 2, newer"):
         _resume(path)
     with pytest.raises(acceptance_map.AcceptanceMapError, match="upgrade taskpose_mjx"):
+        acceptance_map.open_acceptance(path)
+
+
+def test_a_store_whose_grid_no_longer_gives_its_shape_is_refused(store, tmp_path):
+    """E.g. a map written when an ry limit of pi made a periodic ry axis (now clamped to pi/2)."""
+    path = tmp_path / "m.zarr"
+    shutil.copytree(store, path)
+    amap = _resume(path)
+    grid = dict(amap.attrs["grid"])
+    grid["r_limits"] = [grid["r_limits"][0], 2 * grid["r_limits"][1], grid["r_limits"][2]]
+    amap.update_attrs(grid=grid)
+    with pytest.raises(acceptance_map.AcceptanceMapError, match="regenerate the map"):
         acceptance_map.open_acceptance(path)
 
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx.error_space import sample_errors
+from taskpose_mjx.core.error_space import sample_errors
+from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.evaluation.perception import decisions
 from taskpose_mjx.evaluation.perception.tracker import Posterior, RotationGridConfig
-from taskpose_mjx.grid import ErrorGrid
 
 
 def _posterior(twin_mass: float = 0.0, seed: int = 0) -> Posterior:
@@ -111,8 +111,8 @@ def test_first_execution():
 
 
 def test_dropping_the_lightest_hypotheses_moves_p_by_at_most_the_tail():
-    from taskpose_mjx.distributions import from_rotation_set
-    from taskpose_mjx.success_probability import success_probability
+    from taskpose_mjx.core.distributions import from_rotation_set
+    from taskpose_mjx.core.success_probability import success_probability
 
     grid = ErrorGrid(
         (0.02, 0.02, 0.01), 0.01, (math.radians(10),) * 2 + (math.pi,), math.radians(10)

@@ -11,9 +11,12 @@ import pytest
 import yaml
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx import ErrorGrid, experiment, objects, policies, trials
-from taskpose_mjx.scene import build_model
-from taskpose_mjx.tasks import grasp, grasp_native
+from taskpose_mjx import ErrorGrid, plotting
+from taskpose_mjx.evaluation import experiments, policies, reports, trials
+from taskpose_mjx.evaluation.experiments import grasp as experiment
+from taskpose_mjx.sim import objects
+from taskpose_mjx.sim.scenes.grasp import build_model
+from taskpose_mjx.sim.tasks import grasp, grasp_native
 
 
 def errors_numpy(estimate, samples):
@@ -23,19 +26,16 @@ def errors_numpy(estimate, samples):
 
 
 def test_evaluate_yaml_is_the_default_config():
-    text = resources.files("taskpose_mjx").joinpath("conf/evaluate.yaml").read_text()
-    d = yaml.safe_load(text)
-    d.pop("defaults"), d.pop("hydra")
-    assert d.pop("mode") == "perception"
-    perception = d.pop("perception")
-    assert experiment.config_from_dict(d) == experiment.default_config()
-    # The perception experiment's own keys, with the keys it shares with the synthetic one.
-    from taskpose_mjx.cli import PERCEPTION_SHARED_KEYS
-    from taskpose_mjx.evaluation.perception import experiment as perception_experiment
+    from taskpose_mjx.evaluation.experiments import grasp_perception
 
-    shared = {k: d[k] for k in PERCEPTION_SHARED_KEYS}
-    config = perception_experiment.config_from_dict({**shared, **perception})
-    assert config == perception_experiment.default_config()
+    text = resources.files("taskpose_mjx.conf").joinpath("experiment/grasp.yaml").read_text()
+    d = yaml.safe_load(text)
+    assert d["mode"] == "perception"
+    assert experiment.config_from_dict(d) == grasp_perception.default_config()
+    d["mode"] = "synthetic"
+    assert experiment.config_from_dict(d) == experiment.default_config()
+    with pytest.raises(ValueError, match="mode must be one of"):
+        experiment.config_from_dict({**d, "mode": "real"})
 
 
 def test_config_refuses_unknown_keys():
@@ -43,7 +43,7 @@ def test_config_refuses_unknown_keys():
         experiment.config_from_dict({"seeds": 3})
     with pytest.raises(ValueError, match="unknown policy config keys"):
         experiment.config_from_dict({"policy": {"ours_treshold": 0.5}})
-    with pytest.raises(ValueError, match="grid needs"):
+    with pytest.raises(ValueError, match="bad grid config"):
         experiment.config_from_dict({"grid": {"t_limits": [0, 0, 0]}})
     with pytest.raises(ValueError, match="objects"):
         experiment.config_from_dict({"objects": ["teapot"]})
@@ -118,7 +118,9 @@ def test_visible_fraction_follows_occlusion():
 
 def test_plot_trial(tmp_path):
     path = tmp_path / "trial.png"
-    trials.plot_trial(trials.make_trial("mug", 0.3, (0, 4, 5)), path)
+    fig = plotting.plot_trial(trials.make_trial("mug", 0.3, (0, 4, 5)))
+    assert len(fig.axes) == 16  # two rows of eight views
+    fig.savefig(path, dpi=110)
     assert path.stat().st_size > 10_000
 
 
@@ -145,9 +147,9 @@ def test_evaluator_end_to_end(tmp_path):
     out = tmp_path / "results"
     with open(out / "table_grasp.csv") as f:
         rows = list(csv.DictReader(f))
-    assert list(rows[0]) == list(experiment.CSV_COLUMNS)
+    assert list(rows[0]) == list(reports.CSV_COLUMNS)
     assert {(r["method"], r["object"]) for r in rows} == {
-        (m, o) for m in experiment.METHODS for o in ("cracker_box", "all")
+        (m, o) for m in policies.METHODS for o in ("cracker_box", "all")
     }
     for r in rows:
         attempts, trials_ = int(r["attempts"]), int(r["trials"])
@@ -165,10 +167,10 @@ def test_evaluator_end_to_end(tmp_path):
     grasp_cfg = dataclasses.replace(grasp.default_config("cracker_box"), sim=cfg.sim)
     obj = objects.load_object(grasp_cfg.object)
     m = build_model(obj, grasp_cfg.gripper, grasp_cfg.sim)
-    params = grasp.rollout_params(grasp_cfg, m, obj.T_og, "jax")
+    params = grasp_native.native_params(grasp_cfg, m, obj.T_og)
     executed = [r for r in results.records if r.view]
     for r in executed:
-        seed = experiment.trial_seed(cfg.seed, "cracker_box", r.trial)
+        seed = experiments.trial_seed(cfg.seed, "cracker_box", r.trial)
         t = trials.make_trial("cracker_box", r.occlusion, seed, cfg.trial)
         ref = errors_numpy(t.views[r.view - 1].estimate, t.true_pose[None])[0]
         np.testing.assert_allclose(r.true_error, ref, atol=1e-5)
@@ -177,7 +179,7 @@ def test_evaluator_end_to_end(tmp_path):
         m,
         mujoco.MjData(m),
         grasp_native.tool_poses(errors, params),
-        grasp_native.numpy_params(params),
+        params,
     )
     assert [r.code for r in executed] == codes.tolist()
     assert results.sweeps["cracker_box"].startswith("cells 12 (computed now 12)")
@@ -196,3 +198,24 @@ def test_gu_passes_resolved_views_at_its_level():
                 passed.append(gu.decide(view.estimate, view.samples, view.weights, ctx))
     assert len(passed) > 40
     assert np.mean(passed) > 0.85, np.mean(passed)
+
+
+def test_ik_trials_depend_on_the_object_not_its_place_in_the_list(tmp_path):
+    """Trial seeds come from the object's name (`experiments.trial_seed`), as in the grasp
+    experiment: the mug's trials are the same whether or not the cracker box runs first."""
+    from taskpose_mjx.evaluation.experiments import ik as experiment_ik
+
+    base = experiment_ik.default_config()
+    tiny = dataclasses.replace(
+        base,
+        trials=2,
+        approach=dataclasses.replace(base.approach, samples=100, frames=3),
+        grid=ErrorGrid((0.0, 0.0, 0.0), 0.1, (0.0, 0.0, math.pi), math.pi / 2),
+        maps_dir=str(tmp_path / "maps"),
+        results_dir="",
+        progress=False,
+    )
+    alone = experiment_ik.run(dataclasses.replace(tiny, objects=("mug",)))
+    second = experiment_ik.run(dataclasses.replace(tiny, objects=("cracker_box", "mug")))
+    mug = [r for r in second.records if r.object == "mug"]
+    assert len(mug) == len(alone.records) == 8 and mug == list(alone.records)

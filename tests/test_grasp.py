@@ -8,6 +8,8 @@ import dataclasses
 import importlib.resources
 import json
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import jax.numpy as jp
@@ -17,9 +19,11 @@ import pytest
 import yaml
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx import objects, scene, simulate
-from taskpose_mjx.tasks import grasp, grasp_native
-from taskpose_mjx.tasks.grasp import FAILURE, INVALID, SUCCESS, UNSTABLE, Measures
+from taskpose_mjx.outcomes import Outcome
+from taskpose_mjx.sim import grippers, objects, tasks
+from taskpose_mjx.sim.scenes import grasp as scene
+from taskpose_mjx.sim.tasks import grasp, grasp_mjx, grasp_native
+from taskpose_mjx.sim.tasks.grasp import Measures
 
 OBJECTS = objects.PROCEDURAL_OBJECTS
 YCB = Path(__file__).resolve().parents[2] / "shared" / "ycb"
@@ -30,16 +34,16 @@ COACD_CACHE = Path(__file__).resolve().parent / "data" / "coacd"
 
 
 def native_codes(cfg: grasp.GraspConfig, errors) -> np.ndarray:
-    """Native outcome codes in this process (the pool of `simulate` is tested once, below)."""
+    """Native outcome codes in this process (the pool is tested once, below)."""
     obj = objects.load_object(cfg.object)
     m = scene.build_model(obj, cfg.gripper, cfg.sim)
-    params = grasp.rollout_params(cfg, m, obj.T_og, "jax")
+    params = grasp_native.native_params(cfg, m, obj.T_og)
     poses = grasp_native.tool_poses(np.asarray(errors, float), params)
-    return grasp_native.run_cells(m, mujoco.MjData(m), poses, grasp_native.numpy_params(params))
+    return grasp_native.run_cells(m, mujoco.MjData(m), poses, params)
 
 
 def _yaml(group: str, name: str) -> dict:
-    path = importlib.resources.files("taskpose_mjx") / "conf" / group / f"{name}.yaml"
+    path = importlib.resources.files("taskpose_mjx.conf") / group / f"{name}.yaml"
     return yaml.safe_load(path.read_text())
 
 
@@ -73,7 +77,9 @@ def test_config_from_dict_is_strict(d, match):
         grasp.config_from_dict(d)
 
 
-def test_tool_pose_is_inverse_error_times_grasp():
+@pytest.mark.parametrize("backend", ["mjx", "native"])
+def test_tool_pose_is_inverse_error_times_grasp(backend):
+    """Both tool poses (float32 JAX for MJX, float64 numpy for native) against numpy matrices."""
     cfg = grasp.default_config("cracker_box")
     obj = objects.load_object(cfg.object)
     m = scene.build_model(obj, cfg.gripper, cfg.sim)
@@ -85,17 +91,45 @@ def test_tool_pose_is_inverse_error_times_grasp():
     np.testing.assert_allclose(t_wo, np.eye(4), atol=1e-3)  # the box rests where it was built
     rng = np.random.default_rng(1)
     errors = np.concatenate([rng.uniform(-0.05, 0.05, (20, 3)), rng.uniform(-3, 3, (20, 3))], 1)
-    pos, quat, rot = (np.asarray(a, float) for a in grasp.tool_pose(errors, params))
+    if backend == "mjx":
+        poses, atol = grasp_mjx.tool_pose(errors, grasp_mjx.device_params(params)), 1e-5
+    else:
+        poses, atol = grasp_native.tool_poses(errors, params), 1e-12
+    pos, quat, rot = (np.asarray(a, float) for a in poses)
     for e, p, q, r in zip(errors, pos, quat, rot, strict=True):
         eps = np.eye(4)
         eps[:3, :3] = Rotation.from_euler("xyz", e[3:]).as_matrix()
         eps[:3, 3] = e[:3]
         want = t_wo @ np.linalg.inv(eps) @ t_og
-        np.testing.assert_allclose(p, want[:3, 3], atol=1e-6)
-        np.testing.assert_allclose(r, want[:3, :3], atol=1e-5)
+        np.testing.assert_allclose(p, want[:3, 3], atol=atol / 10)
+        np.testing.assert_allclose(r, want[:3, :3], atol=atol)
         from_quat = np.zeros(9)
         mujoco.mju_quat2Mat(from_quat, q / np.linalg.norm(q))
-        np.testing.assert_allclose(from_quat.reshape(3, 3), want[:3, :3], atol=1e-5)
+        np.testing.assert_allclose(from_quat.reshape(3, 3), want[:3, :3], atol=atol)
+
+
+def test_native_pool_runs_without_jax():
+    """The native reference path imports no JAX: neither the parent that dispatches (tool poses,
+    params in numpy) nor a pool worker that simulates."""
+    code = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import dataclasses
+import numpy as np
+import pool_probe
+from taskpose_mjx.sim.tasks import grasp
+cfg = grasp.default_config("cracker_box")
+cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, backend="native", workers=1, batch_size=2))
+sim = grasp.make_simulator(cfg)
+errors = np.array([[0.0] * 6, [0.02, 0, 0, 0, 0, 0]])
+print(sim.dispatch(errors)().tolist(), "jax" in sys.modules, sim.submit(pool_probe.jax_imported).result())
+sim.close()
+"""
+    here = str(Path(__file__).parent)
+    proc = subprocess.run([sys.executable, "-c", code, here], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    # Codes of the boundary test below; then: JAX in the parent, JAX in the worker.
+    assert proc.stdout.split() == ["[2,", "1]", "False", "False"], proc.stdout
 
 
 def test_schedule_approaches_closes_lifts_and_holds():
@@ -130,14 +164,14 @@ def _measures(**kw) -> Measures:
 @pytest.mark.parametrize(
     "kw,code",
     [
-        ({}, SUCCESS),
-        ({"rise": 0.01}, FAILURE),
-        ({"touch": np.array([40.0, 0.0])}, UNSTABLE),
-        ({"slip_t": 0.02}, UNSTABLE),
-        ({"slip_cos": np.cos(0.3)}, UNSTABLE),
-        ({"in_table": True}, INVALID),
-        ({"finite": False}, INVALID),
-        ({"speed": 1e3, "rise": 0.01}, INVALID),
+        ({}, Outcome.SUCCESS),
+        ({"rise": 0.01}, Outcome.FAILURE),
+        ({"touch": np.array([40.0, 0.0])}, Outcome.UNSTABLE),
+        ({"slip_t": 0.02}, Outcome.UNSTABLE),
+        ({"slip_cos": np.cos(0.3)}, Outcome.UNSTABLE),
+        ({"in_table": True}, Outcome.INVALID),
+        ({"finite": False}, Outcome.INVALID),
+        ({"speed": 1e3, "rise": 0.01}, Outcome.INVALID),
     ],
 )
 def test_classify_numpy_and_jax_agree(kw, code):
@@ -145,12 +179,12 @@ def test_classify_numpy_and_jax_agree(kw, code):
     ms = _measures(**kw)
     assert grasp.classify(ms, task, np) == code
     as_jax = Measures(*(jp.asarray(v) for v in ms))
-    assert int(grasp.classify(as_jax, task)) == code
+    assert int(grasp.classify(as_jax, task, jp)) == code
 
 
 @pytest.mark.parametrize("name", OBJECTS)
 def test_zero_error_succeeds_on_procedural_objects(name):
-    assert native_codes(grasp.default_config(name), np.zeros((1, 6)))[0] == SUCCESS
+    assert native_codes(grasp.default_config(name), np.zeros((1, 6)))[0] == Outcome.SUCCESS
 
 
 @pytest.mark.parametrize("name", OBJECTS)
@@ -162,12 +196,12 @@ def test_zero_error_succeeds_on_real_meshes(name, tmp_path, monkeypatch):
     monkeypatch.setenv("TASKPOSE_CACHE", str(tmp_path / "coacd"))
     cfg = grasp.default_config(name)
     cfg = dataclasses.replace(cfg, object=dataclasses.replace(cfg.object, mesh=str(mesh)))
-    assert native_codes(cfg, np.zeros((1, 6)))[0] == SUCCESS
+    assert native_codes(cfg, np.zeros((1, 6)))[0] == Outcome.SUCCESS
 
 
 def test_cracker_box_boundary_along_closing_axis():
     """A lateral error beyond the finger clearance lands a pad on the box; along the box's long
-    side the same error still grasps. Run through `simulate` (native process pool)."""
+    side the same error still grasps. Run through `tasks.simulate` (the native process pool)."""
     cfg = grasp.default_config("cracker_box")
     obj = objects.load_object(cfg.object)
     closing = obj.T_og[:3, 1]  # tool y in the object frame
@@ -175,15 +209,19 @@ def test_cracker_box_boundary_along_closing_axis():
     long_axis = int(
         np.argmax(np.where(np.arange(3) == 2, 0.0, obj.extents) * (np.arange(3) != axis))
     )
-    clearance = (scene.STROKE - obj.extents[axis]) / 2  # open gap each side
+    clearance = (
+        grippers.gripper(cfg.gripper.name).stroke - obj.extents[axis]
+    ) / 2  # open gap each side
     assert obj.extents[long_axis] > obj.extents[axis] and clearance == pytest.approx(0.0125)
     step = clearance + 0.0075  # 2 cm: past the clearance by more than half a pad's thickness
     errors = np.zeros((4, 6))
     errors[0, axis], errors[1, axis] = step, -step
     errors[2, long_axis], errors[3, long_axis] = step, -step
     sim = dataclasses.replace(cfg.sim, backend="native", workers=2)
-    codes = simulate.simulate(dataclasses.replace(cfg, sim=sim), errors)
-    np.testing.assert_array_equal(codes, [FAILURE, FAILURE, SUCCESS, SUCCESS])
+    codes = tasks.simulate(dataclasses.replace(cfg, sim=sim), errors)
+    np.testing.assert_array_equal(
+        codes, [Outcome.FAILURE, Outcome.FAILURE, Outcome.SUCCESS, Outcome.SUCCESS]
+    )
 
 
 def test_bowl_outcome_is_symmetric_in_rz():
@@ -200,20 +238,24 @@ def test_pregrasp_in_table_is_invalid_never_success():
     cfg = grasp.default_config("cracker_box")
     obj = objects.load_object(cfg.object)
     m = scene.build_model(obj, cfg.gripper, cfg.sim)
-    pad_tip = scene.gripper_corners(m)[:, 2].max()  # deepest point along the approach axis
+    idx = scene.scene_index(m, grippers.gripper(cfg.gripper.name))
+    pad_tip = scene.gripper_corners(m, idx)[:, 2].max()  # deepest point along the approach axis
     # The pre-grasp tool sits pregrasp_offset above the grasp pose; tz lowers it.
     reach = obj.T_og[2, 3] + cfg.task.pregrasp_offset - pad_tip
     errors = np.zeros((3, 6))
     errors[:, 2] = [reach + 0.01, reach + 0.05, reach - 0.01]
     codes = native_codes(cfg, errors)
-    assert list(codes[:2]) == [INVALID, INVALID]
-    assert codes[2] not in (INVALID, SUCCESS)  # it starts clear, then drives into the table
+    assert list(codes[:2]) == [Outcome.INVALID, Outcome.INVALID]
+    assert codes[2] not in (
+        Outcome.INVALID,
+        Outcome.SUCCESS,
+    )  # it starts clear, then drives into the table
 
 
 def test_metadata_is_json_safe_and_complete():
     cfg = grasp.default_config("mug")
     obj = objects.load_object(cfg.object)
-    attrs = simulate.metadata(cfg, obj)
+    attrs = grasp.metadata(cfg, obj)
     assert set(attrs) == {"task", "object", "gripper", "T_ot", "sim"}
     assert attrs["object"]["name"] == "mug" and attrs["object"]["mesh_hash"] == obj.mesh_hash
     assert attrs["object"]["mass"] == cfg.object.mass

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from taskpose_mjx.evaluation.perception import experiment as ex
+from taskpose_mjx.evaluation.experiments import grasp_perception as ex
 from taskpose_mjx.evaluation.perception.decisions import GUReduction
 
 GU = GUReduction().name

@@ -11,9 +11,9 @@ import point_cloud_utils as pcu
 import pytest
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx import objects
 from taskpose_mjx.evaluation.perception import scene as sc
 from taskpose_mjx.evaluation.perception import sensor
+from taskpose_mjx.sim import objects
 
 CAMERA = sensor.CameraConfig()
 

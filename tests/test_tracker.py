@@ -14,9 +14,9 @@ import point_cloud_utils as pcu
 import pytest
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx import objects
 from taskpose_mjx.evaluation.perception import confidence, likelihood, loop, sdf, sensor, tracker
 from taskpose_mjx.evaluation.perception import scene as sc
+from taskpose_mjx.sim import objects
 
 
 def _mesh(name):

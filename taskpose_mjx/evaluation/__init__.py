@@ -1,1 +1,2 @@
-"""The decision experiments and what they are made of: trials, perception, policies, statistics."""
+"""The seed paper's evaluation: synthetic trials, the perception loop, decision policies, the
+normality test, statistics, experiments."""

@@ -24,10 +24,10 @@ import dataclasses
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from taskpose_mjx import normality
+from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.core.success_probability import success_probability
+from taskpose_mjx.evaluation import normality
 from taskpose_mjx.evaluation.perception.tracker import Posterior
-from taskpose_mjx.grid import ErrorGrid
-from taskpose_mjx.success_probability import success_probability
 
 PARAMETRISATIONS = ("euler", "logmap", "translation")
 

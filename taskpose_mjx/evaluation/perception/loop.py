@@ -25,7 +25,7 @@ import time
 import jax
 import numpy as np
 
-from taskpose_mjx.error_space import sample_errors
+from taskpose_mjx.core.error_space import sample_errors
 from taskpose_mjx.evaluation.perception.confidence import tracker_confidence
 from taskpose_mjx.evaluation.perception.scene import (
     OBJECT,

@@ -1,0 +1,96 @@
+"""The committed results regenerate from each other: the tables from the per-trial CSVs, and
+RESULTS.md's derived numbers from `results/derive.py`. The synthetic grasp run lives in
+`results/synthetic/`; `results/table_grasp.csv` is the perception experiment's."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from taskpose_mjx.evaluation import reports
+
+REPO = Path(__file__).resolve().parents[1]
+RESULTS = REPO / "results"
+# Where each task's synthetic-format CSVs are.
+SYNTHETIC = {"grasp": RESULTS / "synthetic", "ik": RESULTS}
+
+
+@pytest.mark.parametrize("task", ["grasp", "ik"])
+def test_the_table_is_the_tally_of_the_trials(task, tmp_path):
+    with open(SYNTHETIC[task] / f"trials_{task}.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    records = [
+        reports.TrialRecord(
+            method=r["method"],
+            object=r["object"],
+            trial=int(r["trial"]),
+            occlusion=float(r.get("occlusion", 0.0)),
+            view=int(r["view"]),
+            code=int(r["code"]),
+            scores=(),
+            true_error=(),
+        )  # fmt: skip
+        for r in rows
+    ]
+    objects = list(dict.fromkeys(r.object for r in records))
+    reports.write_table(reports.tally(records, objects), tmp_path / "table.csv")
+    assert (tmp_path / "table.csv").read_text() == (
+        SYNTHETIC[task] / f"table_{task}.csv"
+    ).read_text()
+
+
+def derive(*args: str) -> str:
+    command = [sys.executable, str(RESULTS / "derive.py"), *args]
+    proc = subprocess.run(command, capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout
+
+
+@pytest.mark.parametrize("task", ["grasp", "ik"])
+def test_results_md_holds_what_derive_computes(task, tmp_path):
+    """Calibration, the view-1 table and the failed executions, computed from the CSVs alone (no
+    maps: their codes show as '-'), stand in RESULTS.md as printed."""
+    out = derive(
+        "--task", task, "--results", str(SYNTHETIC[task]), "--maps", str(tmp_path / "no_maps")
+    )
+    text = (REPO / "RESULTS.md").read_text()
+    calibration = next(line for line in out.splitlines() if line.startswith("Ours executed"))
+    assert calibration in text
+    table = [line for line in out.splitlines() if line.startswith("| ")]
+    failures = [line for line in table if line.count("|") == 8]
+    assert failures, "no failed execution of Ours in the CSV"
+    for line in table:
+        if line in failures:  # RESULTS.md gives the map's code where derive had no maps
+            assert line.rsplit("|", 2)[0] in text, line
+        else:
+            assert line in text, line
+    assert "(Brier score" in out and out.split("(Brier score")[1].split(")")[0] in text
+
+
+def test_the_perception_table_is_the_count_of_its_executions():
+    """Every row of the perception experiment's table counts its table seeds' executions (one
+    `executes` row per executed trial) as they stand in `trials_grasp.csv`."""
+    with open(RESULTS / "trials_grasp.csv", newline="") as f:
+        views = [v for v in csv.DictReader(f) if v["split"] == "table"]
+    with open(RESULTS / "table_grasp.csv", newline="") as f:
+        table = list(csv.DictReader(f))
+    assert views and table
+    for row in table:
+        scoped = [
+            v
+            for v in views
+            if (v["method"], v["thresholds"]) == (row["method"], row["thresholds"])
+            and row["object"] in ("all", v["object"])
+        ]
+        trials = {(v["seed"], v["object"], v["trial"]) for v in scoped}
+        done = [v for v in scoped if v["executes"] == "1"]
+        ok = [v for v in done if v["outcome"] in ("2", "3")]
+        assert int(row["trials"]) == len(trials), row
+        assert int(row["attempts"]) == len(done), row
+        assert int(row["successes"]) == len(ok), row
+        assert int(row["unstable"]) == sum(v["outcome"] == "3" for v in done), row
+        assert int(row["failures"]) == len(done) - len(ok), row
+        assert int(row["seeds"]) == len({v["seed"] for v in scoped}), row
+        assert float(row["successes_ci_low"]) <= len(ok) <= float(row["successes_ci_high"]), row
