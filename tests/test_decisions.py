@@ -110,7 +110,9 @@ def test_first_execution():
     assert decisions.first_execution([1.0, 0.0], 0.0) == 1
 
 
-def test_dropping_the_lightest_hypotheses_moves_p_by_at_most_the_tail():
+@pytest.mark.parametrize("p_thres", [0.0, 1e-4])
+def test_ours_scores_the_posterior_through_the_factored_path_as_the_dense_kernel_would(p_thres):
+    """The factored scorer on the posterior equals the dense kernel on its T x R poses."""
     from taskpose_mjx.core.distributions import from_rotation_set
     from taskpose_mjx.core.success_probability import success_probability
 
@@ -123,8 +125,7 @@ def test_dropping_the_lightest_hypotheses_moves_p_by_at_most_the_tail():
     samples, weights = from_rotation_set(
         post.rotations, post.rotation_probs, post.translations, post.translation_weights
     )
-    full = float(success_probability(acceptance, grid, post.estimate, samples, weights))
-    assert decisions.score_rotation_set(acceptance, grid, post) == pytest.approx(full, abs=2e-6)
-    assert decisions.score_rotation_set(acceptance, grid, post, tail=0.0) == pytest.approx(
-        full, abs=1e-6
-    )
+    full = float(success_probability(acceptance, grid, post.estimate, samples, weights, p_thres))
+    assert 0.05 < full < 0.95  # neither all accepted nor all rejected
+    score = decisions.score_rotation_set(acceptance, grid, post, p_thres)
+    assert score == pytest.approx(full, abs=1e-5)

@@ -15,8 +15,9 @@ success-failure curves cost no extra tracking.
   as is repeats grid points, and the test sees a lattice, not a density (p-values near 0 however
   Gaussian the belief); which reduction a user picks decides GU, so the experiment reports GU over
   several.
-- **Ours** reads the tracker's distribution whole: `success_probability` of the rotation-set
-  posterior against the object's acceptance map (`score_rotation_set`).
+- **Ours** reads the tracker's distribution whole: the factored scorer
+  `success_probability_rotation_set` of the rotation-set posterior against the object's acceptance
+  map (`score_rotation_set`).
 """
 
 import dataclasses
@@ -25,7 +26,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from taskpose_mjx.core.grid import ErrorGrid
-from taskpose_mjx.core.success_probability import success_probability
+from taskpose_mjx.core.rotation_set import success_probability_rotation_set
 from taskpose_mjx.evaluation import normality
 from taskpose_mjx.evaluation.perception.tracker import Posterior
 
@@ -103,33 +104,30 @@ def gu_score(
 
 
 def score_rotation_set(
-    acceptance, grid: ErrorGrid, posterior: Posterior, p_thres: float = 0.0, tail: float = 1e-6
+    acceptance, grid: ErrorGrid, posterior: Posterior, p_thres: float = 0.0
 ) -> float:
-    """Ours's score: the success probability of a rotation-set posterior.
+    """Ours's score: the success probability of the tracker's rotation-set posterior.
 
-    Until the factored kernel is on this branch, the posterior is materialised as poses and scored
-    by the dense kernel; the lightest hypotheses holding together at most `tail` of the mass are
-    dropped first (a tracker's posterior puts nearly all its mass on a few hundred of its T x R
-    hypotheses), which moves P by at most `tail`.
+    The posterior goes in whole through the factored scorer (`success_probability_rotation_set`):
+    each translation particle's distribution over the rotation grid, crossed with the particles,
+    without forming its T x R poses.
 
     Args:
       acceptance: `1_acc` of `grid.shape`.
       grid: the map's grid.
       posterior: the tracker's output.
       p_thres: cells at or below this probability are dropped.
-      tail: the mass that may be dropped before scoring.
     """
-    joint = posterior.joint().reshape(-1)
-    order = np.argsort(joint)
-    dropped = np.searchsorted(np.cumsum(joint[order]), tail, side="right")
-    keep = np.sort(order[dropped:])
-    ti, ri = np.divmod(keep, len(posterior.rotations))
-    samples = np.tile(np.eye(4, dtype=np.float32), (len(keep), 1, 1))
-    samples[:, :3, :3] = posterior.rotations[ri]
-    samples[:, :3, 3] = posterior.translations[ti]
     return float(
-        success_probability(
-            acceptance, grid, posterior.estimate, samples, joint[keep] / joint[keep].sum(), p_thres
+        success_probability_rotation_set(
+            acceptance,
+            grid,
+            posterior.estimate,
+            posterior.rotations,
+            posterior.rotation_probs,
+            posterior.translations,
+            posterior.translation_weights,
+            p_thres,
         )
     )
 
