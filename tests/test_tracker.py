@@ -16,6 +16,7 @@ from scipy.spatial.transform import Rotation
 
 from taskpose_mjx.evaluation.perception import confidence, likelihood, loop, sdf, sensor, tracker
 from taskpose_mjx.evaluation.perception import scene as sc
+from taskpose_mjx.evaluation.perception.model import ModelConfig
 from taskpose_mjx.sim import objects
 
 
@@ -134,7 +135,8 @@ def test_free_space_penalises_a_visible_model_not_a_hidden_one(sdf_cache):
 
 @pytest.fixture(scope="module")
 def unoccluded(sdf_cache):
-    """Eight views of each stand-in without an occluder, tracked."""
+    """Eight views of each stand-in without an occluder, tracked with the default model: a scan
+    of the rendered mesh with errors (`model.scan_model`), not the mesh itself."""
     out = {}
     for name in objects.PROCEDURAL_OBJECTS:
         with loop.PerceptionLoop(name, _mesh(name), sdf_cache=str(sdf_cache)) as perception:
@@ -169,10 +171,19 @@ def test_tracker_finds_the_mustard_bottle_or_its_twin(unoccluded):
     assert _mass(post, trial.true_pose) + _mass(post, trial.true_pose, math.pi) > 0.8
 
 
-def test_tracker_keeps_both_halves_of_the_symmetric_box(unoccluded):
-    """The stand-in box is the same turned by half a turn: depth cannot tell, and the mass stays
-    on both."""
+def test_tracker_keeps_both_halves_of_the_symmetric_box(unoccluded, sdf_cache):
+    """The stand-in box is the same turned by half a turn: depth cannot tell. Given the rendered
+    mesh itself, the tracker keeps its mass on both halves; given a scan of it, whose noise makes
+    the halves differ by a fraction of a millimetre, it keeps the mass on the pair but may favour
+    either half (the scan's artefacts, not the views, decide which)."""
     trial = unoccluded["cracker_box"]
+    post = trial.views[-1].posterior
+    assert _mass(post, trial.true_pose) + _mass(post, trial.true_pose, math.pi) > 0.9
+    cfg = dataclasses.replace(loop.PerceptionConfig(), model=ModelConfig(source="world"))
+    with loop.PerceptionLoop(
+        "cracker_box", _mesh("cracker_box"), cfg=cfg, sdf_cache=str(sdf_cache)
+    ) as perception:
+        trial = perception.run(None, (7, len("cracker_box")))
     post = trial.views[-1].posterior
     near, twin = _mass(post, trial.true_pose), _mass(post, trial.true_pose, math.pi)
     assert near + twin > 0.9

@@ -2,7 +2,8 @@
 
 `PerceptionLoop(world mesh, model mesh, config)` holds, for one object, the world's observation scene
 (the mesh that is rendered, e.g. a real YCB scan), the tracker of the model mesh (what the robot
-knows of the object; by default the same mesh) and the tracker's own renderer of its model, for its
+knows of the object; by default `model.scan_model` of the world's mesh: a scan with scale,
+distortion and noise errors, in its own frame) and the tracker's own renderer of its model, for its
 confidence. `run(level, seed)` draws the trial from its seed:
 
 1. the true pose: upright on the table, uniform in a square of `scene.placement` and in yaw;
@@ -27,6 +28,7 @@ import numpy as np
 
 from taskpose_mjx.core.error_space import sample_errors
 from taskpose_mjx.evaluation.perception.confidence import tracker_confidence
+from taskpose_mjx.evaluation.perception.model import ModelConfig, scan_model
 from taskpose_mjx.evaluation.perception.scene import (
     OBJECT,
     ObservationScene,
@@ -55,6 +57,7 @@ class PerceptionConfig:
       scene: the observation scene (camera, viewpoints, occluder).
       sensor: the depth noise model (the tracker assumes the same).
       tracker: the particle filter.
+      model: the tracker's object model, made from the world's mesh (`model.scan_model`).
       sdf: the resolution of the model's signed distance field.
       confidence_tolerance: depth agreement of the visibility ratio (m).
     """
@@ -62,6 +65,7 @@ class PerceptionConfig:
     scene: SceneConfig = SceneConfig()
     sensor: SensorConfig = SensorConfig()
     tracker: TrackerConfig = TrackerConfig()
+    model: ModelConfig = ModelConfig()
     sdf: SdfConfig = SdfConfig()
     confidence_tolerance: float = 0.01
 
@@ -120,7 +124,7 @@ class PerceptionLoop:
     Args:
       name: the object's name (for the records).
       world: `(vertices, faces)` of the mesh that is rendered (object frame, resting on z = 0).
-      model: `(vertices, faces)` of the tracker's model; the world's when None.
+      model: `(vertices, faces)` of the tracker's model; `scan_model(world, cfg.model)` when None.
       cfg: the loop's config.
       sdf_cache: folder of the SDF cache (`sdf.default_cache_dir()` when None).
     """
@@ -134,7 +138,7 @@ class PerceptionLoop:
         sdf_cache: str | None = None,
     ):
         self.name, self.cfg = name, cfg
-        model = world if model is None else model
+        model = scan_model(*world, cfg.model, name) if model is None else model
         self._world_vertices = np.asarray(world[0], float)
         self._world = ObservationScene(*world, cfg.scene.camera)
         self._model_scene = ObservationScene(*model, cfg.scene.camera)
