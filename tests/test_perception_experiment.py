@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from taskpose_mjx.evaluation.experiments import grasp_perception as ex
+from taskpose_mjx.evaluation.experiments.journal import Journal, JournalError
 from taskpose_mjx.evaluation.perception.decisions import GUReduction
 
 GU = GUReduction().name
@@ -139,3 +140,54 @@ def test_trial_entropy_is_stable_and_distinct():
         == 8
     )
     assert np.all(np.diff([k for k, _ in ex.trial_plan(_config())]) == 1)
+
+
+@pytest.mark.slow  # 4 perception trials of the mug, a 3-cell map, their executions: about 3 min
+def test_an_interrupted_run_resumes_from_its_journal_and_loses_no_finished_trial(
+    tmp_path, monkeypatch
+):
+    import dataclasses
+
+    from taskpose_mjx import ErrorGrid
+
+    config = dataclasses.replace(
+        _config(),
+        occlusions=((0.0, 1), (0.5, 1)),
+        grid=ErrorGrid((0.01, 0.0, 0.0), 0.01, (0.0, 0.0, 0.0), 0.1),
+        world=ex.WorldConfig(draws=2),
+        maps_dir=str(tmp_path / "maps"),
+        sdf_cache=str(tmp_path / "sdf"),
+        results_dir=str(tmp_path / "results"),
+        progress=False,
+    )
+    track, calls = ex._track, []
+
+    def interrupted(*args, **kw):
+        if len(calls) == 3:
+            raise KeyboardInterrupt  # Ctrl-C while the third trial is tracked
+        calls.append(args[4:6])
+        return track(*args, **kw)
+
+    monkeypatch.setattr(ex, "_track", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        ex.run(config)
+    book = Journal(tmp_path / "results" / ex.JOURNAL, ex.journal_config(config))
+    assert sorted(k[3:] for k in book.keys() if k[0] == "trial") == [(9, 0), (9, 1), (0, 0)]
+    assert [k[3] for k in book.keys() if k[0] == "codes"] == [9]  # the tuning seed's executions
+
+    calls.clear()
+    monkeypatch.setattr(ex, "_track", lambda *a, **kw: calls.append(a[4:6]) or track(*a, **kw))
+    resumed = ex.run(config)
+    assert calls == [(0, 1)]  # only the trial that was cut off is tracked again
+    assert len(resumed.views) == 4 * 8 and {v.seed for v in resumed.views} == {0, 9}
+
+    def never(*args, **kw):
+        raise AssertionError("a finished run tracks nothing")
+
+    monkeypatch.setattr(ex, "_track", never)
+    again = ex.run(config)
+    assert again.views == resumed.views and again.rows == resumed.rows
+    # Another config is refused in one line, not mixed in.
+    other = dataclasses.replace(config, ours_p_thres=0.01)
+    with pytest.raises(JournalError, match="another experiment config"):
+        ex.run(other)

@@ -47,6 +47,7 @@ from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.core.se3 import pose_from_error
 from taskpose_mjx.core.success_probability import success_probability
 from taskpose_mjx.evaluation import statistics
+from taskpose_mjx.evaluation.experiments.journal import Journal
 from taskpose_mjx.evaluation.perception import decisions
 from taskpose_mjx.evaluation.perception.loop import PerceptionConfig, PerceptionLoop
 from taskpose_mjx.outcomes import SUCCEEDED, Outcome
@@ -466,7 +467,8 @@ def summarise(
     return sets, tuple(rows), tuple(comparisons)
 
 
-def _world_object(config: ExperimentConfig, name: str) -> objects.ObjectConfig:
+def world_object(config: ExperimentConfig, name: str) -> objects.ObjectConfig:
+    """The object config of the world: the real mesh of `world.ycb_dir`, else the stand-in."""
     base = objects.default_config(name)
     if config.world.ycb_dir is None:
         return base
@@ -486,41 +488,125 @@ def _map_verdicts(acceptance: Any, config: ExperimentConfig, errors: np.ndarray)
     return np.asarray(one(poses)) > 0.5
 
 
-def _execute(
-    config: ExperimentConfig,
-    name: str,
-    errors: np.ndarray,
-    draws: np.ndarray,
-) -> np.ndarray:
-    """Outcome codes of true errors executed in the world, each under its physics draw."""
-    world = dataclasses.replace(
-        grasp.default_config(name), object=_world_object(config, name), sim=config.sim
-    )
-    configs, _ = physics_draws(
-        world,
-        RandomizeConfig(n=config.world.draws, seed=config.world.seed, spread=config.world.spread),
-    )
-    codes = np.zeros(len(errors), np.uint8)
-    for k, cfg in enumerate(configs):
-        idx = np.flatnonzero(draws == k)
-        if not len(idx):
-            continue
-        obj = objects.load_object(cfg.object, config.world.coacd_cache)
-        batch = min(len(idx), config.sim.batch_size)
-        sim_cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, batch_size=batch))
-        simulator = grasp.make_simulator(sim_cfg, obj)
-        try:
-            codes[idx] = boundary.run_batches(simulator, errors[idx])
-        finally:
+class _World:
+    """The world's simulators of one object, one per physics draw, made on first use and kept
+    for the object's every execution (a process pool starts once per draw)."""
+
+    def __init__(self, config: ExperimentConfig, name: str):
+        world = dataclasses.replace(
+            grasp.default_config(name), object=world_object(config, name), sim=config.sim
+        )
+        randomize = RandomizeConfig(
+            n=config.world.draws, seed=config.world.seed, spread=config.world.spread
+        )
+        self._configs, _ = physics_draws(world, randomize)
+        self._coacd_cache = config.world.coacd_cache
+        self._simulators: dict[int, boundary.Simulator] = {}
+
+    def execute(self, errors: np.ndarray, draws: np.ndarray) -> np.ndarray:
+        """Outcome codes of true errors executed in the world, each under its physics draw."""
+        codes = np.zeros(len(errors), np.uint8)
+        for k in np.unique(draws):
+            idx = np.flatnonzero(draws == k)
+            if k not in self._simulators:
+                cfg = self._configs[k]
+                obj = objects.load_object(cfg.object, self._coacd_cache)
+                self._simulators[k] = grasp.make_simulator(cfg, obj)
+            codes[idx] = boundary.run_batches(self._simulators[k], errors[idx])
+        return codes
+
+    def close(self) -> None:
+        for simulator in self._simulators.values():
             simulator.close()
-    return codes
+        self._simulators.clear()
+
+
+JOURNAL = "grasp_perception.journal.jsonl"
+# Fields that change the summary, not the records: a journal resumes across them (records are
+# keyed by object and seed, so a run of fewer objects or other seeds reuses those done).
+_UNJOURNALED = (
+    "objects",
+    "seeds",
+    "tuning_seeds",
+    "thresholds",
+    "tune_max_failure_rate",
+    "maps_dir",
+    "sdf_cache",
+    "results_dir",
+    "progress",
+)
+
+
+def journal_config(config: ExperimentConfig) -> dict:
+    """The part of the config that decides the journal's records (hashed in its first line)."""
+    d = dataclasses.asdict(config)
+    for k in _UNJOURNALED:
+        d.pop(k)
+    d["grid"] = config.grid.to_attrs()
+    for k in ("batch_size", "workers"):
+        d["sim"].pop(k, None)
+    d["world"].pop("coacd_cache")
+    return d
+
+
+def _track(
+    config: ExperimentConfig,
+    perception: PerceptionLoop,
+    acceptance: Any,
+    name: str,
+    seed: int,
+    k: int,
+    level: float,
+    timings: dict[str, float],
+) -> list[dict]:
+    """One trial through the perception loop: every view's scores, truth and physics draw."""
+    entropy = trial_entropy(seed, name, k)
+    trial = perception.run(level, entropy)
+    for stage, dt in trial.timings.items():
+        timings[f"{stage}/{name}"] = timings.get(f"{stage}/{name}", 0.0) + dt
+    t1 = time.perf_counter()
+    draw = int(np.random.default_rng((*entropy, 1)).integers(config.world.draws))
+    out = []
+    for v, view in enumerate(trial.views):
+        scores = {
+            "Ours": decisions.score_rotation_set(
+                acceptance, config.grid, view.posterior, config.ours_p_thres
+            ),
+            "VC": view.confidence,
+            "BE": 1.0,
+        }
+        view_seed = int(np.random.SeedSequence((*entropy, v)).generate_state(1)[0])
+        jitter = config.perception.tracker.jitter
+        for g in config.gu:
+            scores[g.name] = decisions.gu_score(view.posterior, g, view_seed, jitter)
+        out.append(
+            dict(
+                seed=seed,
+                object=name,
+                trial=k,
+                level=level,
+                view=v + 1,
+                true_occlusion=float(view.true_occlusion),
+                confidence=float(view.confidence),
+                scores=scores,
+                true_error=[float(e) for e in trial.true_error(v)],
+                draw=draw,
+            )
+        )
+    timings[f"score/{name}"] = timings.get(f"score/{name}", 0.0) + time.perf_counter() - t1
+    return out
 
 
 def run(config: ExperimentConfig) -> Results:
     """Runs the experiment (module docstring) and writes its outputs to `config.results_dir`.
 
+    With a `results_dir`, every tracked trial and every seed's executions go into its journal
+    (`JOURNAL`, `journal.Journal`) as soon as they are done; a rerun of the same config resumes
+    from it (more seeds reuse those done), so an interruption loses at most the trial under way.
+
     Raises:
       AcceptanceMapError: when a cached map was swept with another grid or task config.
+      JournalError: when the results folder's journal was written under another config.
       ValueError: when `world.ycb_dir` lacks an object's mesh.
     """
     from tqdm.auto import tqdm
@@ -531,6 +617,11 @@ def run(config: ExperimentConfig) -> Results:
     records: list[ViewRecord] = []
     seeds = (*config.tuning_seeds, *config.seeds)
     plan = trial_plan(config)
+    book = (
+        Journal(Path(config.results_dir) / JOURNAL, journal_config(config))
+        if config.results_dir
+        else None
+    )
     bar = tqdm(
         total=len(config.objects) * len(seeds) * len(plan),
         desc="perception trials",
@@ -548,70 +639,66 @@ def run(config: ExperimentConfig) -> Results:
             finally:
                 simulator.close()
             sweeps[name] = summary.line()
-            acceptance = open_acceptance(store).acceptance(config.count_unstable)
+            amap = open_acceptance(store)
+            acceptance = amap.acceptance(config.count_unstable)
+            # Ours's scores and the world's physics follow the map's config: a map swept anew
+            # (other physics) makes the journal's records of this object stale.
+            map_hash = amap.attrs["config_hash"]
             timings[f"sweep/{name}"] = time.perf_counter() - t0
-
-            world_cfg = _world_object(config, name)
-            vertices, faces, _ = objects.load_mesh(world_cfg)
-            pending = []
-            t0 = time.perf_counter()
-            with PerceptionLoop(
-                name, (vertices, faces), cfg=config.perception, sdf_cache=config.sdf_cache
-            ) as perception:
-                timings[f"setup/{name}"] = time.perf_counter() - t0
+            world_cfg = world_object(config, name)
+            perception = None
+            world = _World(config, name)
+            try:
                 for seed in seeds:
+                    pending = []
                     for k, level in plan:
-                        entropy = trial_entropy(seed, name, k)
-                        trial = perception.run(level, entropy)
-                        for stage, dt in trial.timings.items():
-                            timings[f"{stage}/{name}"] = timings.get(f"{stage}/{name}", 0.0) + dt
-                        t1 = time.perf_counter()
-                        draw = int(
-                            np.random.default_rng((*entropy, 1)).integers(config.world.draws)
-                        )
-                        for v, view in enumerate(trial.views):
-                            scores = {
-                                "Ours": decisions.score_rotation_set(
-                                    acceptance, config.grid, view.posterior, config.ours_p_thres
-                                ),
-                                "VC": view.confidence,
-                                "BE": 1.0,
-                            }
-                            view_seed = int(
-                                np.random.SeedSequence((*entropy, v)).generate_state(1)[0]
-                            )
-                            jitter = config.perception.tracker.jitter
-                            for g in config.gu:
-                                scores[g.name] = decisions.gu_score(
-                                    view.posterior, g, view_seed, jitter
+                        key = ("trial", name, map_hash, seed, k)
+                        if book is not None and key in book:
+                            views = book[key]
+                        else:
+                            if perception is None:
+                                t0 = time.perf_counter()
+                                vertices, faces, _ = objects.load_mesh(world_cfg)
+                                perception = PerceptionLoop(
+                                    name,
+                                    (vertices, faces),
+                                    cfg=config.perception,
+                                    sdf_cache=config.sdf_cache,
                                 )
-                            pending.append(
-                                dict(
-                                    seed=seed,
-                                    object=name,
-                                    trial=k,
-                                    level=level,
-                                    view=v + 1,
-                                    true_occlusion=view.true_occlusion,
-                                    confidence=view.confidence,
-                                    scores=scores,
-                                    true_error=tuple(float(e) for e in trial.true_error(v)),
-                                    draw=draw,
-                                )
+                                timings[f"setup/{name}"] = time.perf_counter() - t0
+                            views = _track(
+                                config, perception, acceptance, name, seed, k, level, timings
                             )
-                        timings[f"score/{name}"] = (
-                            timings.get(f"score/{name}", 0.0) + time.perf_counter() - t1
-                        )
+                            if book is not None:
+                                book.add(key, views)
+                        pending += views
                         bar.update(1)
-            t0 = time.perf_counter()
-            errors = np.array([p["true_error"] for p in pending])
-            verdicts = _map_verdicts(acceptance, config, errors)
-            codes = _execute(config, name, errors, np.array([p["draw"] for p in pending]))
-            timings[f"execute/{name}"] = time.perf_counter() - t0
-            records += [
-                ViewRecord(map_accepts=bool(a), code=int(c), **p)
-                for p, a, c in zip(pending, verdicts, codes, strict=True)
-            ]
+                    key = ("codes", name, map_hash, seed)
+                    if book is not None and key in book:
+                        codes = np.asarray(book[key], np.uint8)
+                    else:
+                        t0 = time.perf_counter()
+                        errors = np.array([p["true_error"] for p in pending])
+                        codes = world.execute(errors, np.array([p["draw"] for p in pending]))
+                        timings[f"execute/{name}"] = (
+                            timings.get(f"execute/{name}", 0.0) + time.perf_counter() - t0
+                        )
+                        if book is not None:
+                            book.add(key, [int(c) for c in codes])
+                    errors = np.array([p["true_error"] for p in pending])
+                    verdicts = _map_verdicts(acceptance, config, errors)
+                    records += [
+                        ViewRecord(
+                            map_accepts=bool(a),
+                            code=int(c),
+                            **{**p, "true_error": tuple(p["true_error"])},
+                        )
+                        for p, a, c in zip(pending, verdicts, codes, strict=True)
+                    ]
+            finally:
+                world.close()
+                if perception is not None:
+                    perception.close()
     finally:
         bar.close()
     thresholds, rows, comparisons = summarise(config, records)
