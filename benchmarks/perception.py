@@ -11,6 +11,10 @@ the budget of a full run can be planned from a reduced one:
 
 `--gpu` selects the full-size run: MJX (warp) physics, the default 5 + 1 seeds, 20 trials per
 object and seed, and the tracker at GPU size (`--translations 128`, every likelihood chunk at once).
+
+A host without point-cloud-utils can run it from a filled SDF cache: `--prefill-sdf DIR` computes
+the tracker models' fields of the run's objects into DIR (here) and exits; pass `--sdf-cache DIR`
+there. The run's journal (`RESULTS/grasp_perception.journal.jsonl`) lets a cut-off run resume.
 """
 
 import argparse
@@ -52,6 +56,10 @@ def main() -> None:
         help="the tracker models' SDF cache; a filled one spares a host without point-cloud-utils",
     )
     parser.add_argument("--maps", default="maps/grasp_cpu")
+    parser.add_argument("--draws", type=int, default=None, help="world physics draws")
+    parser.add_argument(
+        "--prefill-sdf", default=None, help="compute the models' SDFs into this folder, then exit"
+    )
     parser.add_argument("--translations", type=int, default=None)
     parser.add_argument(
         "--grid",
@@ -99,12 +107,20 @@ def main() -> None:
         tuning_seeds=tuple(int(s) for s in args.tuning_seeds.split(",") if s),
         perception=perception,
         sim=sim,
-        world=dataclasses.replace(base.world, ycb_dir=args.ycb, coacd_cache=args.coacd_cache),
+        world=dataclasses.replace(
+            base.world,
+            ycb_dir=args.ycb,
+            coacd_cache=args.coacd_cache,
+            draws=args.draws or base.world.draws,
+        ),
         maps_dir=args.maps,
         sdf_cache=args.sdf_cache,
         grid=GRIDS[args.grid] or base.grid,
         results_dir=results_dir,
     )
+    if args.prefill_sdf:
+        prefill(config, args.prefill_sdf)
+        return
     cpu0 = time.process_time()
     wall0 = time.perf_counter()
     results = ex.run(config)
@@ -139,6 +155,19 @@ def main() -> None:
         json.dump(out, f, indent=1)
     print(json.dumps({k: out[k] for k in ("trials", "wall_s", "cpu_s_main", "cpu_s_children")}))
     print(json.dumps(out["per_trial_s"], indent=1))
+
+
+def prefill(config: ex.ExperimentConfig, folder: str) -> None:
+    """Computes the SDF of every object's tracker model into `folder` (what `--sdf-cache` reads)."""
+    from taskpose_mjx.evaluation.perception import model, sdf
+    from taskpose_mjx.sim import objects
+
+    for name in config.objects:
+        vertices, faces, _ = objects.load_mesh(ex.world_object(config, name))
+        mv, mf = model.scan_model(vertices, faces, config.perception.model, name)
+        sdf.load_or_compute(mv, mf, config.perception.sdf, folder)
+        key = sdf.cache_key(mv, mf, config.perception.sdf)
+        print(f"{name}: {folder}/{key}.npz")
 
 
 if __name__ == "__main__":
