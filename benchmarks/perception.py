@@ -58,6 +58,13 @@ def main() -> None:
     parser.add_argument("--maps", default="maps/grasp_cpu")
     parser.add_argument("--draws", type=int, default=None, help="world physics draws")
     parser.add_argument(
+        "--minutes",
+        type=float,
+        default=None,
+        help="track no new trial after this many minutes: summarise what is done (a rerun with "
+        "the same --results resumes from its journal)",
+    )
+    parser.add_argument(
         "--prefill-sdf", default=None, help="compute the models' SDFs into this folder, then exit"
     )
     parser.add_argument("--translations", type=int, default=None)
@@ -123,9 +130,11 @@ def main() -> None:
         return
     cpu0 = time.process_time()
     wall0 = time.perf_counter()
-    results = ex.run(config)
+    deadline = time.time() + 60 * args.minutes if args.minutes else None
+    results = ex.run(config, deadline=deadline)
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     trials = len(config.objects) * (len(config.seeds) + len(config.tuning_seeds)) * sum(counts)
+    done = len({(v.seed, v.object, v.trial) for v in results.views})
     stages: dict[str, float] = {}
     for key, value in results.timings.items():
         stage = key.split("/")[0]
@@ -143,13 +152,18 @@ def main() -> None:
             "world": dataclasses.asdict(config.world),
         },
         "trials": trials,
-        "views": trials * config.perception.scene.viewpoints.views,
+        "complete": results.complete,
+        "trials_done": done,
+        "views": done * config.perception.scene.viewpoints.views,
         "wall_s": time.perf_counter() - wall0,
         "cpu_s_main": time.process_time() - cpu0,
         "cpu_s_children": children.ru_utime + children.ru_stime,
         "stages_wall_s": stages,
         "timings": results.timings,
-        "per_trial_s": {k: v / trials for k, v in stages.items() if k not in ("sweep", "total")},
+        # Per trial done (resumed trials cost nothing, so a resumed run's figures are upper bounds).
+        "per_trial_s": {
+            k: v / max(done, 1) for k, v in stages.items() if k not in ("sweep", "total")
+        },
     }
     with open(args.out, "w") as f:
         json.dump(out, f, indent=1)

@@ -172,8 +172,9 @@ def test_an_interrupted_run_resumes_from_its_journal_and_loses_no_finished_trial
     with pytest.raises(KeyboardInterrupt):
         ex.run(config)
     book = Journal(tmp_path / "results" / ex.JOURNAL, ex.journal_config(config))
-    assert sorted(k[3:] for k in book.keys() if k[0] == "trial") == [(9, 0), (9, 1), (0, 0)]
-    assert [k[3] for k in book.keys() if k[0] == "codes"] == [9]  # the tuning seed's executions
+    assert {k[3:] for k in book.keys() if k[0] == "trial"} == {(9, 0), (9, 1), (0, 0)}
+    # The tuning seed's executions, one record per trial.
+    assert sorted(k[3:] for k in book.keys() if k[0] == "codes") == [(9, 0), (9, 1)]
 
     calls.clear()
     monkeypatch.setattr(ex, "_track", lambda *a, **kw: calls.append(a[4:6]) or track(*a, **kw))
@@ -191,3 +192,7 @@ def test_an_interrupted_run_resumes_from_its_journal_and_loses_no_finished_trial
     other = dataclasses.replace(config, ours_p_thres=0.01)
     with pytest.raises(JournalError, match="another experiment config"):
         ex.run(other)
+    # A deadline already past tracks nothing new and summarises what the journal holds.
+    more = dataclasses.replace(config, seeds=(0, 1))
+    partial = ex.run(more, deadline=0.0)
+    assert not partial.complete and partial.views == resumed.views

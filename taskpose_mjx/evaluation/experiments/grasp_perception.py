@@ -337,6 +337,7 @@ class Results:
       comparisons: Ours against each baseline, per threshold set and outcome.
       timings: seconds per stage.
       sweeps: each object's sweep summary line.
+      complete: False when a deadline stopped the run before every trial was done.
     """
 
     config: ExperimentConfig
@@ -346,6 +347,7 @@ class Results:
     comparisons: tuple[statistics.PairedComparison, ...]
     timings: dict[str, float]
     sweeps: dict[str, str]
+    complete: bool = True
 
     def row(self, method: str, thresholds: str = "paper", object_name: str = "all") -> Row:
         """The row of a method (and threshold set and object)."""
@@ -597,12 +599,17 @@ def _track(
     return out
 
 
-def run(config: ExperimentConfig) -> Results:
+def run(config: ExperimentConfig, deadline: float | None = None) -> Results:
     """Runs the experiment (module docstring) and writes its outputs to `config.results_dir`.
 
-    With a `results_dir`, every tracked trial and every seed's executions go into its journal
-    (`JOURNAL`, `journal.Journal`) as soon as they are done; a rerun of the same config resumes
-    from it (more seeds reuse those done), so an interruption loses at most the trial under way.
+    With a `results_dir`, every tracked trial and its executions go into its journal (`JOURNAL`,
+    `journal.Journal`) as soon as they are done; a rerun of the same config resumes from it (more
+    seeds or objects reuse those done), so an interruption loses at most the trial under way.
+
+    Args:
+      config: the experiment.
+      deadline: a `time.time()` after which no new trial is tracked: the trials done so far are
+        executed and summarised (`Results.complete` is then False), and a rerun resumes.
 
     Raises:
       AcceptanceMapError: when a cached map was swept with another grid or task config.
@@ -617,6 +624,7 @@ def run(config: ExperimentConfig) -> Results:
     records: list[ViewRecord] = []
     seeds = (*config.tuning_seeds, *config.seeds)
     plan = trial_plan(config)
+    stopped = False
     book = (
         Journal(Path(config.results_dir) / JOURNAL, journal_config(config))
         if config.results_dir
@@ -650,11 +658,14 @@ def run(config: ExperimentConfig) -> Results:
             world = _World(config, name)
             try:
                 for seed in seeds:
-                    pending = []
+                    chunk = []
                     for k, level in plan:
                         key = ("trial", name, map_hash, seed, k)
                         if book is not None and key in book:
                             views = book[key]
+                        elif deadline is not None and time.time() > deadline:
+                            stopped = True
+                            break
                         else:
                             if perception is None:
                                 t0 = time.perf_counter()
@@ -671,39 +682,60 @@ def run(config: ExperimentConfig) -> Results:
                             )
                             if book is not None:
                                 book.add(key, views)
-                        pending += views
+                        chunk.append((k, views))
                         bar.update(1)
-                    key = ("codes", name, map_hash, seed)
-                    if book is not None and key in book:
-                        codes = np.asarray(book[key], np.uint8)
-                    else:
+                    # The seed's executions in one batch per physics draw, journaled per trial.
+                    todo = [
+                        (k, views)
+                        for k, views in chunk
+                        if book is None or ("codes", name, map_hash, seed, k) not in book
+                    ]
+                    codes = {}
+                    if todo:
                         t0 = time.perf_counter()
-                        errors = np.array([p["true_error"] for p in pending])
-                        codes = world.execute(errors, np.array([p["draw"] for p in pending]))
+                        flat = [p for _, views in todo for p in views]
+                        done = world.execute(
+                            np.array([p["true_error"] for p in flat]),
+                            np.array([p["draw"] for p in flat]),
+                        )
                         timings[f"execute/{name}"] = (
                             timings.get(f"execute/{name}", 0.0) + time.perf_counter() - t0
                         )
-                        if book is not None:
-                            book.add(key, [int(c) for c in codes])
-                    errors = np.array([p["true_error"] for p in pending])
-                    verdicts = _map_verdicts(acceptance, config, errors)
-                    records += [
-                        ViewRecord(
-                            map_accepts=bool(a),
-                            code=int(c),
-                            **{**p, "true_error": tuple(p["true_error"])},
+                        at = 0
+                        for k, views in todo:
+                            codes[k] = [int(c) for c in done[at : at + len(views)]]
+                            at += len(views)
+                            if book is not None:
+                                book.add(("codes", name, map_hash, seed, k), codes[k])
+                    for k, views in chunk:
+                        trial_codes = (
+                            codes[k] if k in codes else book[("codes", name, map_hash, seed, k)]
                         )
-                        for p, a, c in zip(pending, verdicts, codes, strict=True)
-                    ]
+                        errors = np.array([p["true_error"] for p in views])
+                        verdicts = _map_verdicts(acceptance, config, errors)
+                        records += [
+                            ViewRecord(
+                                map_accepts=bool(a),
+                                code=int(c),
+                                **{**p, "true_error": tuple(p["true_error"])},
+                            )
+                            for p, a, c in zip(views, verdicts, trial_codes, strict=True)
+                        ]
+                    if stopped:
+                        break
             finally:
                 world.close()
                 if perception is not None:
                     perception.close()
+            if stopped:
+                break
     finally:
         bar.close()
     thresholds, rows, comparisons = summarise(config, records)
     timings["total"] = time.perf_counter() - start
-    results = Results(config, tuple(records), thresholds, rows, comparisons, timings, sweeps)
+    results = Results(
+        config, tuple(records), thresholds, rows, comparisons, timings, sweeps, not stopped
+    )
     if config.results_dir:
         write_results(results, config.results_dir)
     return results
