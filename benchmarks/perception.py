@@ -24,6 +24,7 @@ import math
 import os
 import platform
 import resource
+import shutil
 import time
 
 import jax
@@ -176,11 +177,16 @@ def prefill(config: ex.ExperimentConfig, folder: str) -> None:
     from taskpose_mjx.evaluation.perception import model, sdf
     from taskpose_mjx.sim import objects
 
+    os.makedirs(folder, exist_ok=True)
     for name in config.objects:
         vertices, faces, _ = objects.load_mesh(ex.world_object(config, name))
         mv, mf = model.scan_model(vertices, faces, config.perception.model, name)
-        sdf.load_or_compute(mv, mf, config.perception.sdf, folder)
         key = sdf.cache_key(mv, mf, config.perception.sdf)
+        cached = sdf.default_cache_dir() / f"{key}.npz"
+        if cached.is_file():  # computed here before: copied, not computed again
+            shutil.copy(cached, os.path.join(folder, f"{key}.npz"))
+        else:
+            sdf.load_or_compute(mv, mf, config.perception.sdf, folder)
         print(f"{name}: {folder}/{key}.npz")
 
 

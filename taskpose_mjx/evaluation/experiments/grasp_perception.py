@@ -608,8 +608,9 @@ def run(config: ExperimentConfig, deadline: float | None = None) -> Results:
 
     Args:
       config: the experiment.
-      deadline: a `time.time()` after which no new trial is tracked: the trials done so far are
-        executed and summarised (`Results.complete` is then False), and a rerun resumes.
+      deadline: a `time.time()` after which no new trial is tracked: the trials done so far (in
+        this run or in the journal, by any run) are executed and summarised (`Results.complete`
+        is then False), and a rerun resumes.
 
     Raises:
       AcceptanceMapError: when a cached map was swept with another grid or task config.
@@ -664,8 +665,8 @@ def run(config: ExperimentConfig, deadline: float | None = None) -> Results:
                         if book is not None and key in book:
                             views = book[key]
                         elif deadline is not None and time.time() > deadline:
-                            stopped = True
-                            break
+                            stopped = True  # past the deadline: only what the journal holds
+                            continue
                         else:
                             if perception is None:
                                 t0 = time.perf_counter()
@@ -721,14 +722,10 @@ def run(config: ExperimentConfig, deadline: float | None = None) -> Results:
                             )
                             for p, a, c in zip(views, verdicts, trial_codes, strict=True)
                         ]
-                    if stopped:
-                        break
             finally:
                 world.close()
                 if perception is not None:
                     perception.close()
-            if stopped:
-                break
     finally:
         bar.close()
     thresholds, rows, comparisons = summarise(config, records)
