@@ -127,7 +127,7 @@ def test_config_from_nested_mappings():
     assert c.world.ycb_dir == "/x" and c.world.draws == 3
     assert c.grid.shape == (3, 3, 1, 1, 1, 12)
     assert c.methods == ("Ours", "GU[euler,200]", "VC", "BE")
-    with pytest.raises(ValueError, match=r"experiment.perception.tracker.*\['particles'\]"):
+    with pytest.raises(ValueError, match=r"unknown tracker config keys: \['particles'\]"):
         ex.config_from_dict({"perception": {"tracker": {"particles": 3}}})
     with pytest.raises(ValueError, match="tuning seeds must differ"):
         ex.config_from_dict({"seeds": [1], "tuning_seeds": [1]})

@@ -32,8 +32,6 @@ import csv
 import dataclasses
 import math
 import time
-import types
-import typing
 import zlib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -42,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from taskpose_mjx import plotting
+from taskpose_mjx.config import from_dict
 from taskpose_mjx.core.acceptance_map import open_acceptance
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.core.se3 import pose_from_error
@@ -224,43 +223,7 @@ def config_from_dict(d: Mapping[str, Any]) -> ExperimentConfig:
     Raises:
       ValueError: on an unknown key (named with its section) or a bad value.
     """
-    return _build(ExperimentConfig, d, "experiment")
-
-
-def _build(cls: type, d: Any, section: str) -> Any:
-    if cls is ErrorGrid:
-        keys = ("t_limits", "t_step", "r_limits", "r_step")
-        if not isinstance(d, Mapping) or set(d) != set(keys):
-            raise ValueError(f"{section} needs exactly the keys {list(keys)}")
-        return ErrorGrid(tuple(d["t_limits"]), d["t_step"], tuple(d["r_limits"]), d["r_step"])
-    if not isinstance(d, Mapping):
-        raise ValueError(f"{section} must be a mapping, got {d!r}")
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(d) - names)
-    if unknown:
-        raise ValueError(f"unknown {section} config keys: {unknown}")
-    values = {k: _value(hints[k], v, f"{section}.{k}") for k, v in d.items()}
-    try:
-        return cls(**values)
-    except TypeError as e:
-        raise ValueError(f"bad {section} config: {e}") from None
-
-
-def _value(hint: Any, v: Any, section: str) -> Any:
-    if dataclasses.is_dataclass(hint) or hint is ErrorGrid:
-        return _build(hint, v, section)
-    origin = typing.get_origin(hint)
-    if origin is tuple and isinstance(v, Sequence) and not isinstance(v, str):
-        args = typing.get_args(hint)
-        item = args[0] if len(args) == 2 and args[1] is Ellipsis else None
-        if item is not None:
-            return tuple(_value(item, x, section) for x in v)
-        return tuple(_value(a, x, section) for a, x in zip(args, v, strict=True))
-    if origin in (typing.Union, types.UnionType):
-        inner = [a for a in typing.get_args(hint) if a is not type(None)]
-        return None if v is None else _value(inner[0], v, section)
-    return v
+    return from_dict(ExperimentConfig, d, "experiment")
 
 
 def trial_plan(config: ExperimentConfig) -> list[tuple[int, float]]:
