@@ -1,8 +1,9 @@
 """Recomputes RESULTS.md's derived numbers from the decision experiments' CSVs (and their maps).
 
-`taskpose-evaluate` writes `results/trials_grasp.csv` (`task=ik`: `trials_ik.csv`): per method and
-trial the view it executed at, the outcome code, its score at every view and the true error it
-executed with. From it:
+`taskpose-evaluate mode=synthetic results_dir=results/synthetic` writes
+`results/synthetic/trials_grasp.csv` (`taskpose-evaluate task=ik`: `results/trials_ik.csv`): per
+method and trial the view it executed at, the outcome code, its score at every view and the true
+error it executed with. From it:
 
 - calibration: Ours's mean predicted success probability at execution against the observed rate;
 - the probability at view 1 against BE's outcomes (BE grasps at view 1 of every trial, so Ours's
@@ -12,11 +13,13 @@ executed with. From it:
   the experiment's maps are there (`maps/grasp_cpu/`, swept by the same command), the code of
   the cell it snaps to: an accepted cell means the grid's discretisation misjudged it.
 
-    python results/derive.py [--task grasp] [--results results] [--maps maps/grasp_cpu]
-        [--also results/ours_threshold_0.9]
+    python results/derive.py [--task grasp] [--results results/synthetic] [--maps maps/grasp_cpu]
+        [--also results/synthetic/ours_threshold_0.9]
     python results/derive.py --task ik --maps maps/ik_canonical
 
-Prints markdown; `--also` adds the calibration line of a second run (e.g. Ours at 0.9).
+Prints markdown; `--also` adds the calibration line of a second run (e.g. Ours at 0.9). The
+perception experiment's tables (`results/table_grasp.csv`) are the tally of its own
+`results/trials_grasp.csv` (`tests/test_results.py` recounts them).
 """
 
 import argparse
@@ -125,11 +128,16 @@ def failure_traces(rows: list[dict], maps: Path | None, task: str) -> str:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", choices=("grasp", "ik"), default="grasp")
-    parser.add_argument("--results", type=Path, default=Path("results"))
+    parser.add_argument(
+        "--results",
+        type=Path,
+        help="the CSVs (default results/synthetic for the grasp, results for ik)",
+    )
     parser.add_argument("--maps", type=Path, help="the maps (default maps/grasp_cpu for the grasp)")
     parser.add_argument("--also", type=Path, action="append", default=[], help="another run")
     args = parser.parse_args(argv)
-    rows = read_trials(args.results, args.task)
+    results = args.results or Path({"grasp": "results/synthetic", "ik": "results"}[args.task])
+    rows = read_trials(results, args.task)
     default_maps = {"grasp": "maps/grasp_cpu", "ik": "maps/ik_canonical"}[args.task]
     maps = args.maps or Path(default_maps)
     maps = maps if maps.is_dir() else None

@@ -580,7 +580,13 @@ def render_main() -> None:
 
 
 def evaluate_main() -> None:
-    """`taskpose-evaluate [task=ik]`: the decision experiment (BE, VC, GU, Ours), tables and plot."""
+    """`taskpose-evaluate [task=ik] [mode=synthetic]`: the decision experiment (BE, VC, GU, Ours)
+    on the perception loop (or the synthetic tracker), tables and plots."""
+    if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+        # Headless: the perception loop renders offscreen; mujoco reads MUJOCO_GL on import.
+        gl = "egl" if Path("/dev/nvidia0").exists() else "osmesa"
+        os.environ.setdefault("MUJOCO_GL", gl)
+        os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
     _hydra_main(_evaluate_app, "evaluate", "taskpose-evaluate")
 
 

@@ -2,6 +2,7 @@
 
 import contextlib
 import os
+import csv
 import subprocess
 import sys
 from pathlib import Path
@@ -229,6 +230,7 @@ EVALUATE = [sys.executable, "-c", "from taskpose_mjx.cli import evaluate_main; e
 # Sweeps a 3-cell map and simulates the executed grasps: 72 s at load 12.
 def test_evaluate_writes_the_table_and_refuses_a_bad_task(tmp_path):
     tiny = [
+        "mode=synthetic",
         "objects=[cracker_box]",
         "occlusions=[[0.0,2]]",
         "grid.t_limits=[0.01,0.0,0.0]",
@@ -423,3 +425,52 @@ def test_importing_the_command_line_module_starts_no_jax():
     code = f"import sys, taskpose_mjx.cli; print([m for m in {heavy!r} if m in sys.modules])"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+@pytest.mark.slow  # a 3-cell map, 2 perception trials x 2 seeds, their executions: about 2 min
+def test_evaluate_runs_the_perception_loop_by_default(tmp_path):
+    tiny = [
+        "objects=[mug]",
+        "occlusions=[[0.0,1],[0.5,1]]",
+        "grid.t_limits=[0.01,0.0,0.0]",
+        "grid.r_limits=[0.0,0.0,0.0]",
+        "perception.seeds=[0]",
+        "perception.tuning_seeds=[1]",
+        "perception.world.draws=2",
+        "progress=false",
+    ]
+    proc = run([*EVALUATE, *tiny], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = tmp_path / "results"
+    with open(out / "table_grasp.csv", newline="") as f:
+        reader = csv.DictReader(f)
+        head, rows = reader.fieldnames, list(reader)
+    for column in ("successes_ci_low", "successes_ci_high", "failures_ci_low", "failures_ci_high"):
+        assert column in head
+    assert head[-1] == "seeds"
+    assert {r["method"] for r in rows} >= {"Ours", "VC", "BE", "GU[logmap,100,dq]"}
+    assert all(r["trials"] == "2" and r["seeds"] == "1" for r in rows)
+    with open(out / "trials_grasp.csv", newline="") as f:
+        trials = list(csv.reader(f))
+    head = trials[0]
+    for column in (
+        "seed",
+        "true_occlusion",
+        "tracker_confidence",
+        "p_success",
+        "true_error",
+        "outcome",
+    ):
+        assert column in head
+    # One row per method, threshold set, trial and view: 7 methods x 2 sets x (2 + 2) trials (table
+    # and tuning seed) x 8 views.
+    assert len(trials) - 1 == 7 * 2 * 4 * 8
+    for name in (
+        "table_grasp.png",
+        "thresholds_grasp.png",
+        "comparisons_grasp.csv",
+        "table_grasp.md",
+    ):
+        assert (out / name).is_file()
+    bad = run([*EVALUATE, "mode=dream"], tmp_path)
+    assert bad.returncode != 0 and "dream" in bad.stderr

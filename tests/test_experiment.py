@@ -26,8 +26,16 @@ def errors_numpy(estimate, samples):
 
 
 def test_evaluate_yaml_is_the_default_config():
+    from taskpose_mjx.evaluation.experiments import grasp_perception
+
     text = resources.files("taskpose_mjx.conf").joinpath("experiment/grasp.yaml").read_text()
-    assert experiment.config_from_dict(yaml.safe_load(text)) == experiment.default_config()
+    d = yaml.safe_load(text)
+    assert d["mode"] == "perception"
+    assert experiment.config_from_dict(d) == grasp_perception.default_config()
+    d["mode"] = "synthetic"
+    assert experiment.config_from_dict(d) == experiment.default_config()
+    with pytest.raises(ValueError, match="mode must be one of"):
+        experiment.config_from_dict({**d, "mode": "real"})
 
 
 def test_config_refuses_unknown_keys():

@@ -1,5 +1,6 @@
 """The committed results regenerate from each other: the tables from the per-trial CSVs, and
-RESULTS.md's derived numbers from `results/derive.py`."""
+RESULTS.md's derived numbers from `results/derive.py`. The synthetic grasp run lives in
+`results/synthetic/`; `results/table_grasp.csv` is the perception experiment's."""
 
 import csv
 import subprocess
@@ -12,10 +13,13 @@ from taskpose_mjx.evaluation import reports
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "results"
+# Where each task's synthetic-format CSVs are.
+SYNTHETIC = {"grasp": RESULTS / "synthetic", "ik": RESULTS}
 
 
 def test_the_grasp_table_is_the_tally_of_the_trials(tmp_path):
-    with open(RESULTS / "trials_grasp.csv", newline="") as f:
+    """The synthetic (fast) mode's table, recounted from its `trials_grasp.csv`."""
+    with open(SYNTHETIC["grasp"] / "trials_grasp.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     records = [
         reports.TrialRecord(
@@ -32,7 +36,9 @@ def test_the_grasp_table_is_the_tally_of_the_trials(tmp_path):
     ]
     objects = list(dict.fromkeys(r.object for r in records))
     reports.write_table(reports.tally(records, objects), tmp_path / "table.csv")
-    assert (tmp_path / "table.csv").read_text() == (RESULTS / "table_grasp.csv").read_text()
+    assert (tmp_path / "table.csv").read_text() == (
+        SYNTHETIC["grasp"] / "table_grasp.csv"
+    ).read_text()
 
 
 def test_the_ik_table_is_the_tally_of_the_trials(tmp_path):
@@ -62,7 +68,7 @@ def test_the_ik_table_is_the_tally_of_the_trials(tmp_path):
 
 
 def derive(*args: str) -> str:
-    command = [sys.executable, str(RESULTS / "derive.py"), "--results", str(RESULTS), *args]
+    command = [sys.executable, str(RESULTS / "derive.py"), *args]
     proc = subprocess.run(command, capture_output=True, text=True, cwd=REPO, timeout=300)
     assert proc.returncode == 0, proc.stderr
     return proc.stdout
@@ -72,7 +78,9 @@ def derive(*args: str) -> str:
 def test_results_md_holds_what_derive_computes(task, tmp_path):
     """Calibration, the view-1 table and the failed executions, computed from the CSVs alone (no
     maps: their codes show as '-'), stand in RESULTS.md as printed."""
-    out = derive("--task", task, "--maps", str(tmp_path / "no_maps"))
+    out = derive(
+        "--task", task, "--results", str(SYNTHETIC[task]), "--maps", str(tmp_path / "no_maps")
+    )
     text = (REPO / "RESULTS.md").read_text()
     calibration = next(line for line in out.splitlines() if line.startswith("Ours executed"))
     assert calibration in text
@@ -99,3 +107,30 @@ def test_results_md_holds_the_ik_tables_as_written():
     assert len(lines) == 2 + 4 + 6  # two headers, the methods, the comparisons
     for line in lines:
         assert line in text, line
+
+
+def test_the_perception_table_is_the_count_of_its_executions():
+    """Every row of the perception experiment's table counts its table seeds' executions (one
+    `executes` row per executed trial) as they stand in `trials_grasp.csv`."""
+    with open(RESULTS / "trials_grasp.csv", newline="") as f:
+        views = [v for v in csv.DictReader(f) if v["split"] == "table"]
+    with open(RESULTS / "table_grasp.csv", newline="") as f:
+        table = list(csv.DictReader(f))
+    assert views and table
+    for row in table:
+        scoped = [
+            v
+            for v in views
+            if (v["method"], v["thresholds"]) == (row["method"], row["thresholds"])
+            and row["object"] in ("all", v["object"])
+        ]
+        trials = {(v["seed"], v["object"], v["trial"]) for v in scoped}
+        done = [v for v in scoped if v["executes"] == "1"]
+        ok = [v for v in done if v["outcome"] in ("2", "3")]
+        assert int(row["trials"]) == len(trials), row
+        assert int(row["attempts"]) == len(done), row
+        assert int(row["successes"]) == len(ok), row
+        assert int(row["unstable"]) == sum(v["outcome"] == "3" for v in done), row
+        assert int(row["failures"]) == len(done) - len(ok), row
+        assert int(row["seeds"]) == len({v["seed"] for v in scoped}), row
+        assert float(row["successes_ci_low"]) <= len(ok) <= float(row["successes_ci_high"]), row

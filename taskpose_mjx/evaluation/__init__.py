@@ -1,1 +1,2 @@
-"""The seed paper's evaluation: synthetic trials, decision policies, the normality test, experiments."""
+"""The seed paper's evaluation: synthetic trials, the perception loop, decision policies, the
+normality test, statistics, experiments."""

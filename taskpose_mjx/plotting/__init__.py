@@ -8,7 +8,9 @@ colours of `taskpose_mjx.outcomes.Outcome`.
 - `decisions.py`: success probability against the cell threshold, one trial's decisions;
 - `trials.py`: a synthetic trial's distributions, view by view;
 - `experiments.py`: a decision experiment's outcome per method, beside the paper's;
-- `ik.py`: the IK task's base poses from above (the paper's Fig. 3), inverse-reachability maps.
+- `ik.py`: the IK task's base poses from above (the paper's Fig. 3), inverse-reachability maps;
+- `perception.py`: the grasp experiment on the perception loop: its counts with intervals, and
+  successes against failures as each method's threshold varies.
 """
 
 from taskpose_mjx.plotting.decisions import plot_decisions, plot_success_curves
@@ -25,6 +27,7 @@ from taskpose_mjx.plotting.maps import (
     plot_images,
     tool_poses,
 )
+from taskpose_mjx.plotting.perception import plot_perception_counts, plot_threshold_curves
 from taskpose_mjx.plotting.trials import plot_trial
 
 __all__ = [
@@ -40,7 +43,9 @@ __all__ = [
     "plot_error_space",
     "plot_images",
     "plot_reachability",
+    "plot_perception_counts",
     "plot_success_curves",
+    "plot_threshold_curves",
     "plot_trial",
     "tool_poses",
 ]

@@ -1,5 +1,9 @@
 """The decision experiment of the seed paper's Table I, in simulation: BE, VC, GU and Ours on the same trials.
 
+Two modes (`config_from_dict`'s `mode`): `perception`, the default, runs the perception loop
+(`grasp_perception`: rendered views, a particle-filter tracker, executions in a world that
+differs from the map); `synthetic` runs the fast synthetic tracker of `trials.py`, described here.
+
 Per object: an acceptance map is swept (or resumed from its store) on the experiment's grid; then
 each trial (`trials.make_trial`, seeded by `(seed, object, trial)`) is shown to every policy view by
 view. A policy that declines moves the robot to the next view; after the last view the trial is
@@ -90,13 +94,30 @@ def default_config() -> ExperimentConfig:
     return ExperimentConfig()
 
 
+# Keys of conf/experiment/grasp.yaml that the perception experiment shares with the synthetic
+# one; its own are under `perception`.
+PERCEPTION_SHARED_KEYS = (
+    "objects",
+    "occlusions",
+    "grid",
+    "sim",
+    "maps_dir",
+    "results_dir",
+    "progress",
+)
+MODES = ("perception", "synthetic")
+
+
 def config_from_dict(d: Mapping[str, Any]) -> ExperimentConfig:
     """Builds an `ExperimentConfig` from plain mappings (e.g. a resolved Hydra config).
 
     Args:
       d: any of the config's fields; `trial`, `policy`, `grid` and `sim` are mappings of their
         fields (`grid` of `t_limits, t_step, r_limits, r_step`), `occlusions` a list of
-        `[level, trials]` pairs. Missing fields take their defaults.
+        `[level, trials]` pairs. Missing fields take their defaults. With `mode: perception`
+        (conf/experiment/grasp.yaml's default) the result is the perception experiment's config
+        (`grasp_perception.ExperimentConfig`): the shared keys (`PERCEPTION_SHARED_KEYS`) and
+        those under `perception`; `mode: synthetic` or no `mode` gives the synthetic one.
 
     Returns:
       The frozen config.
@@ -104,11 +125,25 @@ def config_from_dict(d: Mapping[str, Any]) -> ExperimentConfig:
     Raises:
       ValueError: on an unknown key (named in the message) or a bad value.
     """
+    d = dict(d)
+    mode = d.pop("mode", "synthetic")
+    perception = d.pop("perception", None) or {}
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {list(MODES)}, got {mode!r}")
+    if mode == "perception":
+        from taskpose_mjx.evaluation.experiments import grasp_perception
+
+        shared = {k: d[k] for k in PERCEPTION_SHARED_KEYS if k in d}
+        return grasp_perception.config_from_dict({**shared, **perception})
     return from_dict(ExperimentConfig, d, "experiment")
 
 
-def report(results: Results) -> str:
-    """What `taskpose-evaluate` prints: the markdown tables of `markdown_table`."""
+def report(results: Any) -> str:
+    """What `taskpose-evaluate` prints: the markdown tables of either mode."""
+    if not isinstance(results, Results):
+        from taskpose_mjx.evaluation.experiments import grasp_perception
+
+        return grasp_perception.markdown(results)
     return markdown_table(results)
 
 
@@ -118,11 +153,12 @@ def trial_plan(config: ExperimentConfig) -> list[tuple[int, float]]:
     return list(enumerate(levels))
 
 
-def run(config: ExperimentConfig) -> Results:
+def run(config: Any) -> Any:
     """Runs the experiment and, when `config.results_dir` is set, writes its tables and plot.
 
     Args:
-      config: the experiment.
+      config: the experiment: an `ExperimentConfig` (synthetic) or a
+        `grasp_perception.ExperimentConfig` (the perception loop, run by `grasp_perception.run`).
 
     Returns:
       The results.
@@ -131,6 +167,11 @@ def run(config: ExperimentConfig) -> Results:
       AcceptanceMapError: when a cached map was swept with another grid or task config (its
         config hash differs); delete it, or choose another `maps_dir`.
     """
+
+    if not isinstance(config, ExperimentConfig):
+        from taskpose_mjx.evaluation.experiments import grasp_perception
+
+        return grasp_perception.run(config)
 
     def simulator(name: str):
         return grasp.make_simulator(dataclasses.replace(grasp.default_config(name), sim=config.sim))
