@@ -1,8 +1,8 @@
 """Tests of the command-line edge: config validation, taskpose-score, and an end-to-end sweep."""
 
 import contextlib
-import os
 import csv
+import os
 import subprocess
 import sys
 from pathlib import Path
