@@ -322,7 +322,7 @@ def test_a_multirun_goes_on_past_a_refused_job_and_reports_it_at_the_end(tmp_pat
     refused = [line for line in lines if line.startswith("taskpose-sweep: job 0 (")]
     assert len(refused) == 1 and "refusing to resume" in refused[0]
     # The difference is named as on the command line, not as the store's nested config.
-    assert "task.lift_height: 0.12 -> 0.11" in refused[0] and "task.task." not in refused[0]
+    assert "task.lift_height: 0.1 -> 0.11" in refused[0] and "task.task." not in refused[0]
     assert lines[-1].startswith("taskpose-sweep: 1 of 2 jobs failed: job 0 (")
     assert "object=cracker_box" in lines[-1] and "object=mug" not in lines[-1]
     stores = sorted(p.name for p in (tmp_path / "maps" / "grasp").iterdir())
