@@ -92,8 +92,9 @@ def decide(
     return out
 
 
-def execute(records: list[TrialRecord], simulator: boundary.Simulator) -> list[TrialRecord]:
-    """The records with the simulated code of every execution; abandoned trials keep code 0."""
+def execute(records: list, simulator: boundary.Simulator) -> list:
+    """The records (grasp or IK trials) with the simulated code of every execution; abandoned
+    trials keep code 0."""
     executed = [i for i, r in enumerate(records) if r.view]
     out = list(records)
     if executed:

@@ -46,10 +46,10 @@ from taskpose_mjx.config import from_dict
 from taskpose_mjx.core.acceptance_map import open_acceptance
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.evaluation import approach_tracking, policies, statistics
-from taskpose_mjx.evaluation.experiments import trial_seed, view_seed
+from taskpose_mjx.evaluation.experiments import execute, trial_seed, view_seed
 from taskpose_mjx.evaluation.policies import METHODS
 from taskpose_mjx.outcomes import SUCCEEDED, Outcome
-from taskpose_mjx.sim import boundary, objects
+from taskpose_mjx.sim import objects
 from taskpose_mjx.sim.objects import symmetry
 from taskpose_mjx.sim.scenes import ik as robot
 from taskpose_mjx.sim.sweep import run_sweep
@@ -362,17 +362,6 @@ def decide(
                 true_error=tuple(float(e) for e in error),
             )
         )
-    return out
-
-
-def execute(records: list[IkRecord], simulator: boundary.Simulator) -> list[IkRecord]:
-    """The records with the simulated code of every execution; abandoned trials keep code 0."""
-    executed = [i for i, r in enumerate(records) if r.view]
-    out = list(records)
-    if executed:
-        errors = np.array([records[i].true_error for i in executed])
-        for i, code in zip(executed, boundary.run_batches(simulator, errors), strict=True):
-            out[i] = dataclasses.replace(records[i], code=int(code))
     return out
 
 
