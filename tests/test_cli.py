@@ -270,6 +270,8 @@ def test_ctrl_c_saves_the_finished_chunks_exits_130_and_a_rerun_completes_the_sa
     clean = run([*command, "progress=false", "store=clean.zarr"], tmp_path)
     assert clean.returncode == 0, clean.stderr
     # Ctrl-C in a terminal signals the whole process group, pool workers included.
+    # As a terminal starts it: SIGINT at its default, whatever this process inherited (an
+    # ignored SIGINT survives exec, and Python then never raises KeyboardInterrupt).
     proc = subprocess.Popen(
         [*command, "store=m.zarr"],
         cwd=tmp_path,
@@ -277,6 +279,7 @@ def test_ctrl_c_saves_the_finished_chunks_exits_130_and_a_rerun_completes_the_sa
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 240
     while _saved_chunks(tmp_path / "m.zarr") < 1 and time.monotonic() < deadline:
