@@ -112,11 +112,15 @@ def _small_set(cfg: grasp.GraspConfig, name: str):
         "cracker_box",
         pytest.param(
             "mustard_bottle",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="MJX jax presses the bottle's shoulder about 20 % harder than native "
-                "MuJoCo and trips the protective stop where native does not (docs/physics.md)",
-            ),
+            # An expected failure that costs 3 min of the default suite: slow.
+            marks=[
+                pytest.mark.slow,
+                pytest.mark.xfail(
+                    strict=True,
+                    reason="MJX jax presses the bottle's shoulder about 20 % harder than native "
+                    "MuJoCo and trips the protective stop where native does not (docs/physics.md)",
+                ),
+            ],
         ),
     ],
 )

@@ -314,6 +314,9 @@ def test_a_thunk_error_reaches_the_caller(tmp_path):
         run_sweep(tmp_path / "m.zarr", tiny_grid(), Failing(FakeConfig()), progress=False)
 
 
+# Three MJX jax batches of 256 (the batch size that deadlocked jaxlib's LAPACK before the
+# slicing) and 100 native cells: 6 min on two cores.
+@pytest.mark.slow
 def test_mjx_jax_sweep_of_three_batches_of_256_completes_on_the_cpu(tmp_path):
     """Batches of 256 cracker-box cells used to deadlock jaxlib's batched Cholesky on the CPU."""
     import jax
