@@ -148,6 +148,22 @@ class SweepSummary:
             f"{self.cells_per_s:.1f} cells/s, {self.env_steps_per_s:.3g} env-steps/s"
         )
 
+    @classmethod
+    def of(
+        cls, amap: Any, computed: int, batch_size: int, steps_per_cell: int, wall_s: float
+    ) -> "SweepSummary":
+        """The summary of a run that computed `computed` cells of `amap` in `wall_s`."""
+        counts = amap.code_counts()
+        return cls(
+            cells=amap.grid.size,
+            computed=computed,
+            batch_size=batch_size,
+            **{k: counts[k] for k in ("success", "unstable", "failure", "invalid", "not_computed")},
+            wall_s=wall_s,
+            cells_per_s=computed / wall_s,
+            env_steps_per_s=computed * steps_per_cell / wall_s,
+        )
+
 
 @dataclasses.dataclass(frozen=True)
 class RandomizeConfig:
@@ -534,16 +550,7 @@ def run_sweep(
 
     def summarise() -> SweepSummary:
         wall = time.perf_counter() - start
-        counts = amap.code_counts()
-        summary = SweepSummary(
-            cells=grid.size,
-            computed=saved_cells,
-            batch_size=batch_size,
-            **{k: counts[k] for k in ("success", "unstable", "failure", "invalid", "not_computed")},
-            wall_s=wall,
-            cells_per_s=saved_cells / wall,
-            env_steps_per_s=saved_cells * steps_per_cell / wall,
-        )
+        summary = SweepSummary.of(amap, saved_cells, batch_size, steps_per_cell, wall)
         # A run that found the map complete keeps the summary that finished it; a run over some
         # shards leaves the whole run's summary to its launcher.
         if saved_cells and shards is None:

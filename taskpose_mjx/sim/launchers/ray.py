@@ -281,17 +281,7 @@ def _launch(ray, store, grid, task, configs, randomize, launcher, progress, star
     finally:
         bar.close()
     amap = acceptance_map.open_acceptance(store)
-    wall = time.perf_counter() - start
-    counts = amap.code_counts()
-    summary = SweepSummary(
-        cells=grid.size,
-        computed=computed,
-        batch_size=batch_size,
-        **{k: counts[k] for k in ("success", "unstable", "failure", "invalid", "not_computed")},
-        wall_s=wall,
-        cells_per_s=computed / wall,
-        env_steps_per_s=computed * steps / wall,
-    )
+    summary = SweepSummary.of(amap, computed, batch_size, steps, time.perf_counter() - start)
     if computed:  # every unit has ended: the driver alone writes the group's attributes
         config = sweep.outcome_config(grid, configs[0], randomize)
         acceptance_map.open_shared(store, config).update_attrs(summary=dataclasses.asdict(summary))
