@@ -19,7 +19,8 @@ that a table row says both how fast and whether the bytes equal the one-device r
     python benchmarks/scaleout.py host --grid default --batch-size 32768 --out host.json
 
 Grids: `tiny` (27 cells around the grasp), `slice` (the default grid's tx in ±2 cm, ty = tz = 0,
-rx and ry in ±15°, all rz: 1,080 cells, 5 shards), `default` (666,792 cells).
+rx and ry in ±15°, all rz: 1,080 cells, 5 shards), `near` (the default grid's rotations, translations
+within ±1 cm: 52,488 cells), `default` (666,792 cells).
 """
 
 import argparse
@@ -43,6 +44,8 @@ GRIDS = {
     "tiny": ErrorGrid((0.01, 0.01, 0.0), 0.01, (0.0, 0.0, 0.2618), 0.2618),
     "slice": ErrorGrid((0.02, 0.0, 0.0), 0.01, (STEP, STEP, np.pi), STEP),
     "default": ErrorGrid((0.03,) * 3, 0.01, (np.pi / 3, np.pi / 3, np.pi), STEP),
+    # The default grid's rotations with translations within ±1 cm: 52,488 cells, two GPU batches.
+    "near": ErrorGrid((0.01,) * 3, 0.01, (np.pi / 3, np.pi / 3, np.pi), STEP),
 }
 
 
