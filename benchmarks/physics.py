@@ -204,9 +204,8 @@ def cmd_scan(args, pool):
         counts = " | ".join(str(int((codes == c).sum())) for c in CODES)
         lines.append(f"| {label} | {len(rows)} | {counts} | {stopped} | {wall / len(rows):.3f} |")
         print(lines[-1], flush=True)
-        write(
-            args.out, f"{'wide' if args.wide else 'scan'}_{args.which}", payload, "\n".join(lines)
-        )
+        # `select` reads the top-up cells from `topup_*.json`, beside the main scan's `scan_*`.
+        write(args.out, f"{'topup' if topup else 'scan'}_{args.which}", payload, "\n".join(lines))
 
 
 def _reclassify(rows: list[dict]) -> list[dict]:

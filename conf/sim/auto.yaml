@@ -9,7 +9,7 @@ batch_size: 0  # 0: 32 cells per worker
 workers: 0
 timestep: 0.004
 iterations: 20     # Newton (docs/physics.md: the solver study)
-ls_iterations: 20  # fewer let native elliptic-cone steps diverge when the arm pushes
+ls_iterations: 40  # 20 let a pad push through the mug's wall (docs/physics.md)
 tolerance: 1.0e-8  # the solver's early exit (MuJoCo's default); 0 runs every iteration
 solver: newton
 cone: elliptic

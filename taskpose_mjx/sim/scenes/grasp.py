@@ -134,7 +134,9 @@ class SimConfig:
         timestep: physics step (s).
         iterations: constraint solver iterations.
         ls_iterations: line-search iterations; with elliptic cones, 8 let native Newton steps
-            diverge where the arm pushes on an object, 20 do not.
+            diverge where the arm pushes on an object; at 20 a pad pushed through the mug's 2 mm
+            wall where the line search stopped short (docs/physics.md, the timestep study), at
+            40 it does not.
         tolerance: the solver's early-exit tolerance (MuJoCo's default 1e-8); 0 runs every
             iteration, in every simulator alike.
         solver: `newton` or `cg`.
@@ -142,7 +144,9 @@ class SimConfig:
         integrator: `implicitfast` or `euler`.
         table_friction: sliding friction of the table; it governs the table's contacts with the
             object (geom priority), as the pads' rubber governs theirs.
-        contact_timeconst: solref time constant of the object's contacts (s), the contact softness.
+        contact_timeconst: solref time constant of the object's contacts (s), the contact
+            softness: the pads' pairs, the table's contacts (which take the table's parameters)
+            and the palm's.
         contact_dmin: solimp impedance of the object's contacts at zero penetration ...
         contact_dmax: ... and at 1 mm; closer to 1, stiffer and less creep under a steady load.
         impratio: ratio of frictional to normal contact impedance (MuJoCo `opt.impratio`). Higher,
@@ -160,7 +164,7 @@ class SimConfig:
     workers: int = 0
     timestep: float = 0.004
     iterations: int = 20
-    ls_iterations: int = 20
+    ls_iterations: int = 40
     tolerance: float = 1e-8
     solver: str = "newton"
     cone: str = "elliptic"
@@ -268,6 +272,13 @@ def build_spec(
     table.contype, table.conaffinity = _TABLE_BITS
     table.friction = [sim.table_friction, 0.005, 0.0001]
     table.priority = 2  # the table's own friction governs its contacts with the object
+    # ... and so do its solref and solimp (priority picks all of a contact's parameters): the
+    # object's, so that the table is no softer than every other contact. At MuJoCo's default
+    # 20 ms a bottle pressed down by pads on its shoulder sank 2.6 mm into the table, where
+    # native MuJoCo's plane-mesh collision stands a tipped hull on one point and MJX's on four,
+    # and the two then pressed the wrist 10-25 N apart (docs/physics.md, agreement).
+    table.solref = [sim.contact_timeconst, 1.0]
+    table.solimp = _solimp(sim)
 
     body = world.add_body(name=OBJECT_BODY)
     body.add_freejoint(name=OBJECT_BODY)
