@@ -204,8 +204,10 @@ def cmd_scan(args, pool):
         counts = " | ".join(str(int((codes == c).sum())) for c in CODES)
         lines.append(f"| {label} | {len(rows)} | {counts} | {stopped} | {wall / len(rows):.3f} |")
         print(lines[-1], flush=True)
-        # `select` reads the top-up cells from `topup_*.json`, beside the main scan's `scan_*`.
-        write(args.out, f"{'topup' if topup else 'scan'}_{args.which}", payload, "\n".join(lines))
+        # `select` reads the top-up cells from `topup_*.json` and `wide_*.json`, beside the
+        # main scan's `scan_*.json`.
+        name = "wide" if args.wide else "topup" if args.topup else "scan"
+        write(args.out, f"{name}_{args.which}", payload, "\n".join(lines))
 
 
 def _reclassify(rows: list[dict]) -> list[dict]:
@@ -320,6 +322,13 @@ def cmd_select(args, pool):
     `scan --wide`) where a class is short, and a few invalid ones when there are any."""
     errors, objs = _load_scans(args.out)
     wide_errors, wide = _load_scans(args.out, "topup")
+    more_errors, more = _load_scans(args.out, "wide")
+    for label, rows in more.items():
+        if label in wide:
+            wide_errors[label] = np.concatenate([wide_errors[label], more_errors[label]])
+            wide[label] = wide[label] + rows
+        else:
+            wide_errors[label], wide[label] = more_errors[label], rows
     rng = np.random.default_rng(args.seed)
     dest = ROOT / "tests" / "data" / "agreement"
     dest.mkdir(parents=True, exist_ok=True)
@@ -333,8 +342,11 @@ def cmd_select(args, pool):
         pool_e = [errors[label]]
         codes = [np.array([r["code"] for r in rows])]
         if label in wide:
-            pool_e.append(wide_errors[label])
-            codes.append(np.array([r["code"] for r in wide[label]]))
+            # A top-up scan draws its own random cells; leave out those the main scan holds.
+            seen = {tuple(e) for e in np.round(errors[label], 9).tolist()}
+            new = [tuple(e) not in seen for e in np.round(wide_errors[label], 9).tolist()]
+            pool_e.append(wide_errors[label][new])
+            codes.append(np.array([r["code"] for r in wide[label]])[new])
         chosen_e, chosen_c, topped = [], [], 0
         for c in (1, 2, 3, 4):
             want = args.per_class if c != 4 else args.per_class // 4

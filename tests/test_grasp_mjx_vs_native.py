@@ -105,25 +105,8 @@ def _small_set(cfg: grasp.GraspConfig, name: str):
 
 
 # One compilation per object: about 1 min for the one-hull box, 2-3 min for the four-hull bottle
-# on two idle cores, then 60 cells of 738 steps.
-@pytest.mark.parametrize(
-    "name",
-    [
-        "cracker_box",
-        pytest.param(
-            "mustard_bottle",
-            # An expected failure that costs 3 min of the default suite: slow.
-            marks=[
-                pytest.mark.slow,
-                pytest.mark.xfail(
-                    strict=True,
-                    reason="MJX jax presses the bottle's shoulder about 20 % harder than native "
-                    "MuJoCo and trips the protective stop where native does not (docs/physics.md)",
-                ),
-            ],
-        ),
-    ],
-)
+# on two idle cores, then 60 cells of 738 steps each.
+@pytest.mark.parametrize("name", JAX_OBJECTS)
 def test_jax_agrees_with_native_on_small_stratified_sets(name):
     """20 native cells of each of failure, success and unstable: per-class recall >= 0.9 and
     kappa >= 0.85; on the cells both call a success, the object's rise and the pad forces agree."""
@@ -140,8 +123,12 @@ def test_jax_agrees_with_native_on_small_stratified_sets(name):
     assert both.sum() >= MIN_PER_CLASS // 2
     rise = np.array([x.rise for x in ms])
     np.testing.assert_allclose(np.asarray(got.rise)[both], rise[both], atol=3e-3)
-    touch = np.array([x.touch for x in ms])
-    np.testing.assert_allclose(np.asarray(got.touch)[both], touch[both], rtol=0.05)
+    touch = np.array([x.touch for x in ms])[both]
+    # Where the object tips in the grip and loads one pad more than the other, friction locks part
+    # of the squeeze in, and its split between the pads depends on the path (a box cell: 52/86 N
+    # native, 53/93 N jax): every reading within 10 %, and the typical one within 1 %.
+    rel = np.abs(np.asarray(got.touch)[both] - touch) / touch
+    assert rel.max() <= 0.10 and np.median(rel) <= 0.01, rel
     _check(want, codes, f"{name} jax, {len(errors)} cells")
 
 

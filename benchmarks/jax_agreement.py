@@ -1,0 +1,84 @@
+"""MJX jax against native MuJoCo on the default suite's small stratified sets, as raw numbers.
+
+The same cells as `tests/test_grasp_mjx_vs_native.py::test_jax_agrees_with_native_on_small_stratified_sets`
+(the first 20 native cells of each of failure, success and unstable of the stored set, as native
+MuJoCo simulates them now): per cell both codes, the object's rise, the pads' touch readings, the
+peak wrist force and whether the stop fired; agreement (per-class recall, kappa). Writes JSON to
+--out.
+
+    python benchmarks/jax_agreement.py --objects cracker_box mustard_bottle
+"""
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from taskpose_mjx.outcomes import Outcome
+from taskpose_mjx.sim import objects
+from taskpose_mjx.sim.agreement import agreement
+from taskpose_mjx.sim.scenes import grasp as scene
+from taskpose_mjx.sim.tasks import grasp, grasp_mjx, grasp_native
+
+ROOT = Path(__file__).resolve().parents[1]
+CLASSES = (Outcome.FAILURE, Outcome.SUCCESS, Outcome.UNSTABLE)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--objects", nargs="+", default=["cracker_box", "mustard_bottle"])
+    p.add_argument("--per-class", type=int, default=20)
+    p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "physics")
+    args = p.parse_args()
+    for name in args.objects:
+        stored = json.loads((ROOT / "tests" / "data" / "agreement" / f"{name}.json").read_text())
+        errors = np.asarray(stored["errors"], float)
+        cfg = grasp.default_config(name)
+        obj = objects.load_object(cfg.object)
+        m = scene.build_model(obj, cfg.gripper, cfg.sim)
+        params = grasp.rollout_params(cfg, m, obj.T_og, "jax", len(errors))
+        poses = grasp_native.tool_poses(errors, params)
+        d = mujoco.MjData(m)
+        native = [
+            grasp_native.measure(m, d, *(a[i] for a in poses), params) for i in range(len(errors))
+        ]
+        codes = np.array([grasp.classify(x, cfg.task, np) for x in native])
+        take = np.concatenate([np.flatnonzero(codes == k)[: args.per_class] for k in CLASSES])
+        t0 = time.perf_counter()
+        ms = jax.jit(jax.vmap(grasp_mjx.measure, in_axes=(None, 0, None)))(
+            mjx.put_model(m, impl="jax"),
+            jp.asarray(errors[take], jp.float32),
+            grasp_mjx.device_params(params),
+        )
+        got = np.asarray(jax.vmap(lambda x, t=cfg.task: grasp.classify(x, t, jp))(ms))
+        wall = time.perf_counter() - t0
+        a = agreement(codes[take], got)
+        row = {
+            "object": name,
+            "cells": take.tolist(),
+            "native": codes[take].tolist(),
+            "jax": got.tolist(),
+            "native_rise": [float(native[i].rise) for i in take],
+            "jax_rise": np.asarray(ms.rise).tolist(),
+            "native_touch": [np.asarray(native[i].touch).tolist() for i in take],
+            "jax_touch": np.asarray(ms.touch).tolist(),
+            "native_peak": [float(native[i].peak_force) for i in take],
+            "jax_peak": np.asarray(ms.peak_force).tolist(),
+            "recall": a["recall"],
+            "kappa": a["kappa"],
+            "confusion": np.asarray(a["confusion"]).tolist(),
+            "jax_wall_s": wall,
+        }
+        print(f"{name}: recall {a['recall']} kappa {a['kappa']:.3f} ({wall:.0f} s)", flush=True)
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / f"jax_agreement_small_{name}.json").write_text(json.dumps(row))
+
+
+if __name__ == "__main__":
+    main()
