@@ -3,7 +3,8 @@
 Per object: `--cells` random errors within `--t` metres and `--r` radians on tx ... ry and any
 rz; prints and writes (JSON to --out) the cells that ended off the table with the gripper (the
 centre of mass risen more than 3 cm, its lowest point 1 cm up, no stop) touched by exactly one
-pad (a one-pad lift) or by none (caught on a finger).
+pad (a one-pad lift) or by none (caught on a finger), and whether each is robust: the same case
+when simulated alone and 0.1 mm off along tx (a chaotic cell is no named case).
 
     python benchmarks/named_case_search.py --objects mug bowl --cells 1500
 """
@@ -20,6 +21,14 @@ from taskpose_mjx.sim.scenes import grasp as scene
 from taskpose_mjx.sim.tasks import grasp, grasp_native
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def _same_case(m, d, params, error, touching) -> bool:
+    ms = grasp_native.measure(
+        m, d, *(a[0] for a in grasp_native.tool_poses(error[None], params)), params
+    )
+    held_up = ms.rise > 0.03 and ms.clearance > 0.01 and not ms.stopped and ms.finite
+    return bool(held_up and (ms.touch > params.task.touch_min).sum() == touching)
 
 
 def main():
@@ -54,6 +63,11 @@ def main():
                     "rise": float(ms.rise),
                     "clearance": float(ms.clearance),
                     "code": int(grasp.classify(ms, cfg.task, np)),
+                    # The same case alone and 0.1 mm off along tx: a knife edge is no named case.
+                    "robust": all(
+                        _same_case(m, d, params, errors[i] + [dx, 0, 0, 0, 0, 0], touching)
+                        for dx in (0.0, 1e-4, -1e-4)
+                    ),
                 }
                 rows.append(row)
                 print(name, row, flush=True)

@@ -207,7 +207,8 @@ def cmd_scan(args, pool):
         # `select` reads the top-up cells from `topup_*.json` and `wide_*.json`, beside the
         # main scan's `scan_*.json`.
         name = "wide" if args.wide else "topup" if args.topup else "scan"
-        write(args.out, f"{name}_{args.which}", payload, "\n".join(lines))
+        seed = f"_s{args.seed}" if topup and args.seed else ""  # more top-ups, other cells
+        write(args.out, f"{name}_{args.which}{seed}", payload, "\n".join(lines))
 
 
 def _reclassify(rows: list[dict]) -> list[dict]:
@@ -224,11 +225,14 @@ def _load_scans(out: Path, prefix: str = "scan") -> tuple[dict, dict]:
     """Errors and rows per object label, from every `<prefix>_*.json` under `out`."""
     errors, objs = {}, {}
     for which in ("standin", "real", "both"):
-        p = out / f"{prefix}_{which}.json"
-        if p.exists():
+        for p in sorted(out.glob(f"{prefix}_{which}*.json")):  # top-ups: one file per seed
             d = json.loads(p.read_text())
             for label, rows in d["objects"].items():
-                errors[label] = np.array(d["errors"])[: len(rows)]
+                e = np.array(d["errors"])[: len(rows)]
+                if prefix != "scan" and label in objs:
+                    e = np.concatenate([errors[label], e])
+                    rows = objs[label] + rows
+                errors[label] = e
                 objs[label] = _reclassify(rows)
     if not objs and prefix == "scan":
         raise SystemExit(f"no scan_*.json under {out}: run the scan subcommand first")
@@ -344,7 +348,10 @@ def cmd_select(args, pool):
         if label in wide:
             # A top-up scan draws its own random cells; leave out those the main scan holds.
             seen = {tuple(e) for e in np.round(errors[label], 9).tolist()}
-            new = [tuple(e) not in seen for e in np.round(wide_errors[label], 9).tolist()]
+            new = []
+            for e in map(tuple, np.round(wide_errors[label], 9).tolist()):
+                new.append(e not in seen)
+                seen.add(e)
             pool_e.append(wide_errors[label][new])
             codes.append(np.array([r["code"] for r in wide[label]])[new])
         chosen_e, chosen_c, topped = [], [], 0

@@ -431,3 +431,30 @@ def test_a_mug_caught_on_a_finger_is_a_failure():
         assert ms.rise > 0.03 and tilt > 90.0 and ms.clearance > 0.01, (ms, tilt)
         assert (ms.touch > cfg.task.touch_min).sum() == 0 and not ms.stopped
     np.testing.assert_array_equal(codes, Outcome.FAILURE)
+
+
+# Found by `benchmarks/named_case_search.py --objects mug --cells 1500` (seed 0) on the mug
+# stand-in: the mug rises 7 cm with the gripper, 5 cm clear of the table, held by one pad.
+ONE_PAD_LIFT = [
+    [
+        -0.03110874851137061,
+        -0.006438346368537108,
+        -0.00825465548110324,
+        3.5402771004333644e-05,
+        -0.4011630598936877,
+        -1.091821929644805,
+    ]
+]
+
+
+def test_a_one_pad_lift_is_a_failure():
+    """Lifted by one pad alone (risen past the lift bar, clear of the table, no stop): a failure,
+    and the pad rule alone makes it one (with both pads touching it would count as lifted)."""
+    cfg = grasp.default_config("mug")
+    codes, cells = _through_the_simulator(cfg, ONE_PAD_LIFT)
+    for ms, _ in cells:
+        assert ms.rise >= cfg.task.lifted_min and ms.clearance >= cfg.task.table_clearance, ms
+        assert (ms.touch > cfg.task.touch_min).sum() == 1 and not ms.stopped and ms.finite, ms
+        both = ms._replace(touch=np.full(2, 10 * cfg.task.touch_min))
+        assert grasp.classify(both, cfg.task, np) in (Outcome.SUCCESS, Outcome.UNSTABLE)
+    np.testing.assert_array_equal(codes, Outcome.FAILURE)
