@@ -137,7 +137,7 @@ def cmd_creep(args, pool):
             impratio=impratio,
             solver=solver,
             iterations=iters,
-            ls_iterations=iters,
+            ls_iterations=args.ls_iterations or iters,
             contact_timeconst=tc,
             contact_dmin=dmin,
             contact_dmax=dmax,
@@ -450,6 +450,9 @@ def main():
     p.add_argument("--impratios", type=float, nargs="+", default=[1, 3, 10, 30, 100])
     p.add_argument("--solvers", nargs="+", default=["newton"])
     p.add_argument("--iterations", type=int, nargs="+", default=[8])
+    p.add_argument(
+        "--ls-iterations", type=int, default=None, help="creep: line search (default: --iterations)"
+    )
     p.add_argument("--timeconsts", type=float, nargs="+", default=[0.02])
     p.add_argument("--impedances", nargs="+", default=["0.9:0.95"], help="dmin:dmax")
     p.add_argument("--rim-object", choices=sorted(RIM_AXIS), default="bowl", help="rim")
