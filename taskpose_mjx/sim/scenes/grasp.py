@@ -262,6 +262,16 @@ def build_spec(
         elif act.name in facts.arm_actuators[3:]:
             _servo(act, gripper.arm_kp_rot, gripper.arm_kv_rot, gripper.arm_torque)
 
+    # The gripper's own contacts (palm on the object, any part on the table) get the objects'
+    # solref and solimp too. Native MuJoCo takes a contact's parameters from the geom of higher
+    # priority (the table, the object); MJX jax ignores priority and mixes the two geoms' solref
+    # by solmix (collision_driver.py), so a gripper left at MuJoCo's default 20 ms made its
+    # contacts 15 ms in MJX and 10 ms natively.
+    for geom in spec.geoms:
+        if geom.contype or geom.conaffinity:
+            geom.solref = [sim.contact_timeconst, 1.0]
+            geom.solimp = _solimp(sim)
+
     world = spec.worldbody
     table = world.add_geom(
         name="table",
@@ -272,11 +282,12 @@ def build_spec(
     table.contype, table.conaffinity = _TABLE_BITS
     table.friction = [sim.table_friction, 0.005, 0.0001]
     table.priority = 2  # the table's own friction governs its contacts with the object
-    # ... and so do its solref and solimp (priority picks all of a contact's parameters): the
-    # object's, so that the table is no softer than every other contact. At MuJoCo's default
-    # 20 ms a bottle pressed down by pads on its shoulder sank 2.6 mm into the table, where
-    # native MuJoCo's plane-mesh collision stands a tipped hull on one point and MJX's on four,
-    # and the two then pressed the wrist 10-25 N apart (docs/physics.md, agreement).
+    # ... and so, natively, do its solref and solimp (priority picks all of a contact's
+    # parameters; MJX jax mixes them by solmix instead): the objects', so that the table is no
+    # softer than every other contact and both simulators use 10 ms. At MuJoCo's default 20 ms
+    # (15 ms in MJX's mix) a bottle pressed down by pads on its shoulder sank 2.6 mm into the
+    # native table, standing on one native contact and three MJX ones, and the two pressed the
+    # wrist 10-25 N apart (docs/physics.md, agreement).
     table.solref = [sim.contact_timeconst, 1.0]
     table.solimp = _solimp(sim)
 
