@@ -137,7 +137,7 @@ def cmd_creep(args, pool):
             impratio=impratio,
             solver=solver,
             iterations=iters,
-            ls_iterations=iters,
+            ls_iterations=args.ls_iterations or iters,
             contact_timeconst=tc,
             contact_dmin=dmin,
             contact_dmax=dmax,
@@ -204,9 +204,11 @@ def cmd_scan(args, pool):
         counts = " | ".join(str(int((codes == c).sum())) for c in CODES)
         lines.append(f"| {label} | {len(rows)} | {counts} | {stopped} | {wall / len(rows):.3f} |")
         print(lines[-1], flush=True)
-        write(
-            args.out, f"{'wide' if args.wide else 'scan'}_{args.which}", payload, "\n".join(lines)
-        )
+        # `select` reads the top-up cells from `topup_*.json` and `wide_*.json`, beside the
+        # main scan's `scan_*.json`.
+        name = "wide" if args.wide else "topup" if args.topup else "scan"
+        seed = f"_s{args.seed}" if topup and args.seed else ""  # more top-ups, other cells
+        write(args.out, f"{name}_{args.which}{seed}", payload, "\n".join(lines))
 
 
 def _reclassify(rows: list[dict]) -> list[dict]:
@@ -223,11 +225,14 @@ def _load_scans(out: Path, prefix: str = "scan") -> tuple[dict, dict]:
     """Errors and rows per object label, from every `<prefix>_*.json` under `out`."""
     errors, objs = {}, {}
     for which in ("standin", "real", "both"):
-        p = out / f"{prefix}_{which}.json"
-        if p.exists():
+        for p in sorted(out.glob(f"{prefix}_{which}*.json")):  # top-ups: one file per seed
             d = json.loads(p.read_text())
             for label, rows in d["objects"].items():
-                errors[label] = np.array(d["errors"])[: len(rows)]
+                e = np.array(d["errors"])[: len(rows)]
+                if prefix != "scan" and label in objs:
+                    e = np.concatenate([errors[label], e])
+                    rows = objs[label] + rows
+                errors[label] = e
                 objs[label] = _reclassify(rows)
     if not objs and prefix == "scan":
         raise SystemExit(f"no scan_*.json under {out}: run the scan subcommand first")
@@ -321,6 +326,13 @@ def cmd_select(args, pool):
     `scan --wide`) where a class is short, and a few invalid ones when there are any."""
     errors, objs = _load_scans(args.out)
     wide_errors, wide = _load_scans(args.out, "topup")
+    more_errors, more = _load_scans(args.out, "wide")
+    for label, rows in more.items():
+        if label in wide:
+            wide_errors[label] = np.concatenate([wide_errors[label], more_errors[label]])
+            wide[label] = wide[label] + rows
+        else:
+            wide_errors[label], wide[label] = more_errors[label], rows
     rng = np.random.default_rng(args.seed)
     dest = ROOT / "tests" / "data" / "agreement"
     dest.mkdir(parents=True, exist_ok=True)
@@ -334,8 +346,14 @@ def cmd_select(args, pool):
         pool_e = [errors[label]]
         codes = [np.array([r["code"] for r in rows])]
         if label in wide:
-            pool_e.append(wide_errors[label])
-            codes.append(np.array([r["code"] for r in wide[label]]))
+            # A top-up scan draws its own random cells; leave out those the main scan holds.
+            seen = {tuple(e) for e in np.round(errors[label], 9).tolist()}
+            new = []
+            for e in map(tuple, np.round(wide_errors[label], 9).tolist()):
+                new.append(e not in seen)
+                seen.add(e)
+            pool_e.append(wide_errors[label][new])
+            codes.append(np.array([r["code"] for r in wide[label]])[new])
         chosen_e, chosen_c, topped = [], [], 0
         for c in (1, 2, 3, 4):
             want = args.per_class if c != 4 else args.per_class // 4
@@ -432,6 +450,9 @@ def main():
     p.add_argument("--impratios", type=float, nargs="+", default=[1, 3, 10, 30, 100])
     p.add_argument("--solvers", nargs="+", default=["newton"])
     p.add_argument("--iterations", type=int, nargs="+", default=[8])
+    p.add_argument(
+        "--ls-iterations", type=int, default=None, help="creep: line search (default: --iterations)"
+    )
     p.add_argument("--timeconsts", type=float, nargs="+", default=[0.02])
     p.add_argument("--impedances", nargs="+", default=["0.9:0.95"], help="dmin:dmax")
     p.add_argument("--rim-object", choices=sorted(RIM_AXIS), default="bowl", help="rim")
