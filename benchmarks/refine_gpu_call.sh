@@ -34,6 +34,16 @@ SIM_6D=${SIM_6D:---backend mjx --impl warp}
 TINY=${TINY:-}  # --tiny: the small grids of a CPU check
 mkdir -p "$OUT" "$WORK"
 export PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=${XLA_PYTHON_CLIENT_PREALLOCATE:-false}
+# From a checkout on PYTHONPATH (no install), conf/ and assets/ are not the package's
+# `taskpose_mjx.conf` and `taskpose_mjx.assets`, as an install makes them: a package of links
+# under WORK does, ahead of the checkout on PYTHONPATH.
+if ! (cd / && python -c 'import taskpose_mjx.assets, taskpose_mjx.conf' 2>/dev/null); then
+  shim="$WORK/shim/taskpose_mjx"
+  rm -rf "$WORK/shim" && mkdir -p "$shim"
+  for f in "$PWD"/taskpose_mjx/*; do ln -s "$f" "$shim/"; done
+  ln -s "$PWD/assets" "$shim/assets" && ln -s "$PWD/conf" "$shim/conf"
+  export PYTHONPATH="$WORK/shim${PYTHONPATH:+:$PYTHONPATH}"
+fi
 SECONDS=0
 left() { echo $((TOTAL_S - SECONDS)); }
 stamp() { echo "[refine_gpu_call +${SECONDS}s] $*"; }
@@ -48,8 +58,8 @@ stamp() { echo "[refine_gpu_call +${SECONDS}s] $*"; }
     --cache "$WORK/slice" --configs k1:2:1 --budget-s 220 --out "$OUT/refine_slice_adaptive.json"
   stamp "1. done (rc $?)"
 
-  # 2. The brute force: until about 330 s into the call, at most 150 s.
-  budget=$((330 - SECONDS)); ((budget > 150)) && budget=150; ((budget < 20)) && budget=20
+  # 2. The brute force: until 120 s before the end (330 s of 450), at most 150 s.
+  budget=$((TOTAL_S - 120 - SECONDS)); ((budget > 150)) && budget=150; ((budget < 20)) && budget=20
   stamp "2. brute-force slice, budget ${budget} s"
   timeout -s INT -k 15 $((budget + 40)) python benchmarks/refine_slice_brute.py $SIM $TINY \
     --batch-size "$BATCH_BRUTE" --cache "$WORK/slice" --budget-s "$budget"
@@ -76,7 +86,8 @@ stamp() { echo "[refine_gpu_call +${SECONDS}s] $*"; }
   fi
 
   stamp "tar"
-  tar -czf "$OUT/stores.tar.gz" -C "$WORK" --exclude='slice/chunks' slice stores 2>&1
+  stores=(); for d in slice stores; do [[ -d "$WORK/$d" ]] && stores+=("$d"); done
+  tar -czf "$OUT/stores.tar.gz" -C "$WORK" --exclude='slice/chunks' "${stores[@]}" 2>&1
   ls -la "$OUT"
   stamp "end"
 } 2>&1 | tee "$OUT/log.txt"
