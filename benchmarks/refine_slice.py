@@ -247,7 +247,8 @@ def table(result: dict) -> str:
         for lv in s.get("levels", []):
             lines.append(
                 f"- level {lv['level']}: {lv['cells']:,} cells in {lv['blocks']:,} blocks, "
-                f"{lv['uncertain']:,} uncertain, {100 * lv['complete']:.0f} % computed"
+                f"{lv.get('uncertain', 0):,} uncertain, {100 * lv.get('complete', 1.0):.0f} % "
+                "computed"
             )
         sim = run.get("simulator") or brute.get("simulator", {})
         if sim:
@@ -263,7 +264,7 @@ def table(result: dict) -> str:
             )
     if brute.get("wall_s_this_run") is not None:
         lines.append(
-            f"- brute force: {brute['computed']:,} cells computed, stopped: {brute.get('stopped')}; "
+            f"- brute force: {brute.get('computed', brute['cells']):,} cells computed, stopped: {brute.get('stopped')}; "
             f"last run {brute.get('simulate_s_this_run', 0):.1f} s simulating "
             f"({brute.get('env_steps_per_s_this_run') or 0:.3g} env-steps/s), compile "
             f"{brute.get('compile_s_this_run', 0):.1f} s"
