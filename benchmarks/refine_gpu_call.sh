@@ -52,10 +52,13 @@ stamp() { echo "[refine_gpu_call +${SECONDS}s] $*"; }
   stamp "start; budget ${TOTAL_S} s; work ${WORK}"
   { nvidia-smi 2>&1 || true; python -c 'import json; from taskpose_mjx.core.acceptance_map import versions; print(json.dumps(versions()))' 2>&1; env | grep -E '^(PYTHONPATH|XLA_|JAX_|CUDA_VISIBLE)' ; } > "$OUT/env.txt"
 
-  # 1. The adaptive slice: at most 240 s, the first warp kernel build (about 140 s) included.
-  stamp "1. adaptive slice"
-  timeout -s INT -k 15 240 python benchmarks/refine_slice.py $SIM $TINY --batch-size "$BATCH_SLICE" \
-    --cache "$WORK/slice" --configs k1:2:1 --budget-s 220 --out "$OUT/refine_slice_adaptive.json"
+  # 1. The adaptive slice: at most 240 s (less when TOTAL_S is under 270 s), the first warp
+  # kernel build (about 140 s) included.
+  limit=$((TOTAL_S - 30)); ((limit > 240)) && limit=240
+  stamp "1. adaptive slice, at most ${limit} s"
+  timeout -s INT -k 15 "$limit" python benchmarks/refine_slice.py $SIM $TINY \
+    --batch-size "$BATCH_SLICE" --cache "$WORK/slice" --configs k1:2:1 --budget-s $((limit - 20)) \
+    --out "$OUT/refine_slice_adaptive.json"
   stamp "1. done (rc $?)"
 
   # 2. The brute force: until 120 s before the end (330 s of 450), at most 150 s.
