@@ -171,7 +171,7 @@ def main() -> None:
         "lattice": fine.to_attrs(),
         "cells": fine.size,
         "computed": computed,
-        "simulations": computed,
+        "simulations": fine.size,  # what the whole brute force costs ("computed": done so far)
         "order": f"numpy default_rng({ORDER_SEED}).permutation, chunks of {chunk}",
         "stopped": stopped,
         "simulator": facts,
