@@ -471,6 +471,7 @@ def test_evaluate_runs_the_perception_loop_by_default(tmp_path):
     for name in (
         "table_grasp.png",
         "thresholds_grasp.png",
+        "scores_grasp.png",
         "comparisons_grasp.csv",
         "table_grasp.md",
     ):

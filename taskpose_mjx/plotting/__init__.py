@@ -9,8 +9,9 @@ colours of `taskpose_mjx.outcomes.Outcome`.
 - `trials.py`: a synthetic trial's distributions, view by view;
 - `experiments.py`: a decision experiment's outcome per method, beside the paper's;
 - `ik.py`: the IK task's base poses from above (the paper's Fig. 3), inverse-reachability maps;
-- `perception.py`: the grasp experiment on the perception loop: its counts with intervals, and
-  successes against failures as each method's threshold varies.
+- `perception.py`: the grasp experiment on the perception loop: its counts with intervals,
+  successes against failures as each method's threshold varies, and the scores of every view by
+  its outcome in the world.
 """
 
 from taskpose_mjx.plotting.decisions import plot_decisions, plot_success_curves
@@ -27,7 +28,11 @@ from taskpose_mjx.plotting.maps import (
     plot_images,
     tool_poses,
 )
-from taskpose_mjx.plotting.perception import plot_perception_counts, plot_threshold_curves
+from taskpose_mjx.plotting.perception import (
+    plot_perception_counts,
+    plot_scores_against_outcomes,
+    plot_threshold_curves,
+)
 from taskpose_mjx.plotting.trials import plot_trial
 
 __all__ = [
@@ -44,6 +49,7 @@ __all__ = [
     "plot_images",
     "plot_reachability",
     "plot_perception_counts",
+    "plot_scores_against_outcomes",
     "plot_success_curves",
     "plot_threshold_curves",
     "plot_trial",

@@ -4,6 +4,9 @@
   table seeds, with Wilson 95 % intervals, beside the seed paper's Table I.
 - `plot_threshold_curves`: successes against failures per 100 trials as each method's threshold varies
   (table seeds), the paper's threshold (circle) and the one tuned on the other seeds (star) marked.
+- `plot_scores_against_outcomes`: Ours's P(success) and the tracker's confidence (VC's score) of
+  every table view, split by what executing that view's estimate did in the world: a score that
+  can tell a grasp that will fail from one that will not separates the two histograms.
 """
 
 from typing import Any
@@ -103,5 +106,41 @@ def plot_threshold_curves(results: Any) -> Figure:
     )
     ax.legend(fontsize=7, loc="lower right")
     ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def plot_scores_against_outcomes(results: Any) -> Figure:
+    """Histograms of two scores per world outcome over the table views (module docstring)."""
+    from taskpose_mjx.outcomes import SUCCEEDED
+
+    table = [v for v in results.views if v.seed in results.config.seeds]
+    ok = np.array([v.code in SUCCEEDED for v in table], bool)
+    fig = Figure(figsize=(9.0, 3.6))
+    panels = (
+        ("Ours's P(success)", np.array([v.scores["Ours"] for v in table])),
+        ("tracker confidence (VC's score)", np.array([v.confidence for v in table])),
+    )
+    bins = np.linspace(0.0, 1.0, 21)
+    for i, (label, x) in enumerate(panels):
+        ax = fig.add_subplot(1, 2, i + 1)
+        for sel, name, colour in ((ok, "succeeded", "tab:green"), (~ok, "failed", "tab:red")):
+            if sel.any():
+                ax.hist(
+                    x[sel],
+                    bins,
+                    weights=np.full(sel.sum(), 1.0 / sel.sum()),
+                    color=colour,
+                    alpha=0.55,
+                    label=f"{name} in the world ({sel.sum()})",
+                )
+        ax.set_xlabel(label)
+        ax.set_ylabel("share of the views")
+        ax.set_yscale("log")
+        ax.legend(fontsize=7, loc="upper left")
+    fig.suptitle(
+        f"Every table view's estimate executed ({len(table)} views): the scores by outcome",
+        fontsize=9,
+    )
     fig.tight_layout()
     return fig

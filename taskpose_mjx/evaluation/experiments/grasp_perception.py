@@ -705,9 +705,15 @@ def _fmt(x: float) -> str:
     return f"{x:.4g}"
 
 
+def _exact(x: float) -> str:
+    """Scores and thresholds to the digits that keep `score >= threshold` as the run decided it
+    (a tuned threshold is one of the scores)."""
+    return repr(float(x))
+
+
 def write_results(results: Results, out_dir: str | Path) -> None:
     """Writes `table_grasp.csv`, `trials_grasp.csv`, `comparisons_grasp.csv`, `table_grasp.md`,
-    `table_grasp.png` and `thresholds_grasp.png`.
+    `table_grasp.png`, `thresholds_grasp.png` and `scores_grasp.png`.
 
     Args:
       results: the experiment's results.
@@ -744,10 +750,10 @@ def write_results(results: Results, out_dir: str | Path) -> None:
                                 r.level,
                                 r.view,
                                 _fmt(r.true_occlusion),
-                                _fmt(r.confidence),
-                                _fmt(r.scores["Ours"]),
-                                _fmt(r.scores[m]),
-                                _fmt(t),
+                                _exact(r.confidence),
+                                _exact(r.scores["Ours"]),
+                                _exact(r.scores[m]),
+                                _exact(t),
                                 int(r.view == first),
                                 " ".join(f"{e:.4g}" for e in r.true_error),
                                 int(r.map_accepts),
@@ -769,6 +775,7 @@ def write_results(results: Results, out_dir: str | Path) -> None:
     (out / "table_grasp.md").write_text(markdown(results))
     plotting.plot_perception_counts(results, PAPER).savefig(out / "table_grasp.png", dpi=110)
     plotting.plot_threshold_curves(results).savefig(out / "thresholds_grasp.png", dpi=110)
+    plotting.plot_scores_against_outcomes(results).savefig(out / "scores_grasp.png", dpi=110)
 
 
 def disagreement(views: Sequence[ViewRecord]) -> dict[str, int]:
