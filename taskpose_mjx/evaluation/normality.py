@@ -144,8 +144,14 @@ def _statistic(x: np.ndarray) -> float:
     cov = z.T @ z / n
     if np.linalg.matrix_rank(cov) < p:
         return 4.0 * n
-    # Whitening by the Cholesky factor turns Mahalanobis distances into Euclidean ones.
-    white = np.linalg.solve(np.linalg.cholesky(cov), z.T).T
+    # Whitening by the Cholesky factor turns Mahalanobis distances into Euclidean ones. A
+    # covariance of full numerical rank can still fail the factorisation (samples a rounding away
+    # from a lower-dimensional set): singular too.
+    try:
+        chol = np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError:
+        return 4.0 * n
+    white = np.linalg.solve(chol, z.T).T
     d_j = np.sum(white**2, axis=1)
     d_jk = np.maximum(d_j[:, None] + d_j[None, :] - 2.0 * white @ white.T, 0.0)
     b2 = smoothing_parameter(n, p) ** 2
