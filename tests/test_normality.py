@@ -1,6 +1,7 @@
 """The Henze-Zirkler test against published values, a loop transcription of the paper, and its size."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -129,6 +130,20 @@ def test_singular_covariance_rejects():
     assert result.statistic == 400.0 and not result.normal
     x[:, 2] = x[:, 0] + x[:, 1]  # spread, but on a 5-D subspace
     assert normality.henze_zirkler(x).statistic == 400.0
+
+
+def test_a_covariance_that_fails_cholesky_at_full_rank_rejects():
+    """500 Euler errors of a tracker posterior's raw rotation-grid points (GU[euler,500] on a
+    cracker box trial): the standardised covariance has full numerical rank, yet is not positive
+    definite to Cholesky; the sample is degenerate, so singular, not an exception."""
+    x = np.load(Path(__file__).parent / "data" / "hz_cholesky_fails.npy")
+    z = (x - x.mean(axis=0)) / x.std(axis=0)
+    cov = z.T @ z / len(x)
+    assert np.linalg.matrix_rank(cov) == 6
+    with pytest.raises(np.linalg.LinAlgError):
+        np.linalg.cholesky(cov)
+    result = normality.henze_zirkler(x)
+    assert result.statistic == 4.0 * len(x) and not result.normal
 
 
 def test_null_moments_match_monte_carlo():
