@@ -408,12 +408,12 @@ def summarise(
     }
     sets = {"paper": paper, "tuned": tuned}
     rows, comparisons = [], []
-    n_seeds = len({v.seed for v in table})
     for label, thresholds in sets.items():
         for scope in (*config.objects, "all"):
             scoped = [v for v in table if scope in ("all", v.object)]
             for m in config.methods:
-                rows.append(_row(scoped, m, label, thresholds[m], scope, n_seeds))
+                seeds = len({v.seed for v in scoped})  # a partial run may lack an object's seed
+                rows.append(_row(scoped, m, label, thresholds[m], scope, seeds))
         ours = outcomes(table, "Ours", thresholds["Ours"])
         keys = sorted(ours)
         for m in config.methods[1:]:
@@ -829,10 +829,12 @@ def markdown(results: Results) -> str:
             ]
             lines.append("| " + " | ".join(cells) + " |")
         n = results.row("BE", label).trials
-        lines += [
-            "",
-            f"{n} trials per method ({len(config.seeds)} seeds x {n // len(config.seeds)}).",
-        ]
+        per_seed = {}
+        for v in table:
+            if v.view == 1:
+                per_seed[v.seed] = per_seed.get(v.seed, 0) + 1
+        seeds = ", ".join(f"seed {s}: {k}" for s, k in sorted(per_seed.items()))
+        lines += ["", f"{n} trials per method ({seeds})."]
         lines.append("")
     lines += [
         "**Ours against each baseline on the same trials** (exact McNemar p; paired bootstrap 95 % interval of the difference in rate)",
