@@ -125,9 +125,175 @@ def failure_traces(rows: list[dict], maps: Path | None, task: str) -> str:
     return "\n".join(lines)
 
 
+def read_perception(results: Path) -> list[dict]:
+    """The rows of the perception experiment's `trials_grasp.csv`, numbers parsed."""
+    with open(results / "trials_grasp.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    for r in rows:
+        for k in ("seed", "trial", "view", "outcome", "executes", "map_accepts", "draw"):
+            r[k] = int(r[k])
+        for k in ("level", "true_occlusion", "tracker_confidence", "p_success", "score"):
+            r[k] = float(r[k])
+        r["threshold"] = float(r["threshold"])
+        r["true_error"] = np.array([float(e) for e in r["true_error"].split()])
+        r["ok"] = r["outcome"] in SUCCEEDED
+    return rows
+
+
+def auroc(score: np.ndarray, ok: np.ndarray) -> float:
+    """The probability that a succeeding view scores above a failing one (ties count half)."""
+    good, bad = score[ok], score[~ok]
+    if not len(good) or not len(bad):
+        return float("nan")
+    above = (good[:, None] > bad[None, :]).sum() + 0.5 * (good[:, None] == bad[None, :]).sum()
+    return float(above / (len(good) * len(bad)))
+
+
+def _views(rows: list[dict], split: str = "table") -> list[dict]:
+    """Every view once (BE's rows under the paper's thresholds carry each view)."""
+    return [r for r in rows if (r["method"], r["thresholds"], r["split"]) == ("BE", "paper", split)]
+
+
+def score_bins(rows: list[dict]) -> str:
+    """P(success) and the tracker's confidence, binned, against the share of views that succeeded."""
+    views = _views(rows)
+    ok = np.array([v["ok"] for v in views])
+    lines = ["| score | bin | views | succeeded |", "|---|---|---|---|"]
+    for key, label, edges in (
+        ("p_success", "Ours's P(success)", (0.0, 0.6, 0.9, 0.99, 1.01)),
+        ("tracker_confidence", "tracker confidence (VC)", (0.0, 0.3, 0.5, 0.7, 1.01)),
+    ):
+        x = np.array([v[key] for v in views])
+        for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+            sel = (x >= lo) & (x < hi)
+            rate = f"{ok[sel].mean():.3f}" if sel.any() else "-"
+            lines.append(
+                f"| {label} | [{lo:g}, {min(hi, 1):g}{']' if hi > 1 else ')'} | {sel.sum()} | {rate} |"
+            )
+    p = np.array([v["p_success"] for v in views])
+    c = np.array([v["tracker_confidence"] for v in views])
+    lines += [
+        "",
+        f"{len(views)} table views, {(~ok).sum()} of them failing in the world "
+        f"({(~ok).mean():.3f}); area under the ROC curve of the views' outcomes: "
+        f"P(success) {auroc(p, ok):.3f}, tracker confidence {auroc(c, ok):.3f}; P(success) "
+        f"quantiles 1 %, 10 %, 50 %: {' '.join(f'{q:.3f}' for q in np.quantile(p, [0.01, 0.1, 0.5]))}.",
+    ]
+    return "\n".join(lines)
+
+
+def error_table(rows: list[dict]) -> str:
+    """The tracker's true errors and the world's success rate, per object and occlusion level."""
+    views = _views(rows)
+    lines = [
+        "| object | level | views | median t (mm) | t > 1 cm | median r (deg) | r > 10 deg | succeeded |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    groups = {}
+    for v in views:
+        groups.setdefault((v["object"], v["level"]), []).append(v)
+        groups.setdefault((v["object"], "all"), []).append(v)
+    for (name, level), vs in groups.items():
+        e = np.array([v["true_error"] for v in vs])
+        t = 1000 * np.linalg.norm(e[:, :3], axis=1)
+        r = np.degrees(np.linalg.norm(e[:, 3:], axis=1))
+        ok = np.mean([v["ok"] for v in vs])
+        lv = level if level == "all" else f"{level:g}"
+        lines.append(
+            f"| {name} | {lv} | {len(vs)} | {np.median(t):.1f} | {(t > 10).mean():.2f} | "
+            f"{np.median(r):.1f} | {(r > 10).mean():.2f} | {ok:.3f} |"
+        )
+    return "\n".join(lines)
+
+
+def perception_failures(rows: list[dict]) -> str:
+    """Every failed execution of BE and Ours (paper thresholds) on the table seeds."""
+    lines = [
+        "| method | seed | object | trial | level | view | occlusion | P | confidence | true error (mm, deg) | map |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for m in ("BE", "Ours"):
+        for r in rows:
+            if (r["method"], r["thresholds"], r["split"]) != (m, "paper", "table"):
+                continue
+            if not r["executes"] or r["ok"]:
+                continue
+            e = r["true_error"]
+            shown = " ".join(f"{1000 * x:+.0f}" for x in e[:3]) + " / "
+            shown += " ".join(f"{np.degrees(x):+.0f}" for x in e[3:])
+            lines.append(
+                f"| {m} | {r['seed']} | {r['object']} | {r['trial']} | {r['level']:g} | "
+                f"{r['view']} | {r['true_occlusion']:.2f} | {r['p_success']:.3f} | "
+                f"{r['tracker_confidence']:.2f} | {shown} | "
+                f"{'accepts' if r['map_accepts'] else 'rejects'} |"
+            )
+    return "\n".join(lines)
+
+
+def threshold_sweep(rows: list[dict]) -> str:
+    """Successes and failures on the table seeds as the thresholds of Ours, VC and GU vary."""
+    methods = [m for m in dict.fromkeys(r["method"] for r in rows) if m != "BE"]
+    gu = next(m for m in methods if m.startswith("GU"))
+    grid = {
+        "Ours": (0.5, 0.6, 0.8, 0.9, 0.95, 0.99, 0.999),
+        "VC": (0.3, 0.5, 0.6, 0.7, 0.8, 0.9),
+        gu: (0.001, 0.01, 0.05, 0.1, 0.3),
+    }
+    lines = [
+        "| method | threshold | executed | successes | failures | abandoned |",
+        "|---|---|---|---|---|---|",
+    ]
+    for m, ts in grid.items():
+        trials = {}
+        for r in rows:
+            if (r["method"], r["thresholds"], r["split"]) == (m, "paper", "table"):
+                trials.setdefault((r["seed"], r["object"], r["trial"]), []).append(r)
+        tuned = next(r["threshold"] for r in rows if (r["method"], r["thresholds"]) == (m, "tuned"))
+        for t in sorted({*ts, tuned}):
+            s = f = 0
+            for vs in trials.values():
+                vs = sorted(vs, key=lambda v: v["view"])
+                hit = next((v for v in vs if v["score"] >= t), None)
+                if hit is not None:
+                    s += hit["ok"]
+                    f += not hit["ok"]
+            mark = " (tuned)" if t == tuned else ""
+            lines.append(f"| {m} | {t:.4g}{mark} | {s + f} | {s} | {f} | {len(trials) - s - f} |")
+    return "\n".join(lines)
+
+
+def perception_report(rows: list[dict]) -> str:
+    """RESULTS.md's analysis of the perception run (module docstring)."""
+    seeds = sorted({r["seed"] for r in rows if r["split"] == "table"})
+    n = len({(r["seed"], r["object"], r["trial"]) for r in _views(rows)})
+    out = [f"Table seeds {', '.join(map(str, seeds))}: {n} trials.", ""]
+    first = [v for v in _views(rows) if v["view"] == 1]
+    for level in sorted({v["level"] for v in first}):
+        occ = np.array([v["true_occlusion"] for v in first if v["level"] == level])
+        out.append(
+            f"First-view occlusion at level {level:g}, measured from the masks: mean {occ.mean():.3f}, "
+            f"range {occ.min():.3f}-{occ.max():.3f} ({len(occ)} trials)."
+        )
+    per = {}
+    for v in first:
+        per.setdefault(v["object"], set()).add(v["seed"])
+    counts = {o: sum(1 for v in first if v["object"] == o) for o in per}
+    out += [
+        "Trials per object (seeds): "
+        + "; ".join(f"{o} {counts[o]} ({', '.join(map(str, sorted(per[o])))})" for o in per)
+        + ".",
+        "",
+    ]
+    out += ["## The scores against the world", "", score_bins(rows)]
+    out += ["", "## The tracker's errors", "", error_table(rows)]
+    out += ["", "## Failed executions (paper thresholds)", "", perception_failures(rows)]
+    out += ["", "## The threshold sweep (table seeds)", "", threshold_sweep(rows)]
+    return "\n".join(out)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--task", choices=("grasp", "ik"), default="grasp")
+    parser.add_argument("--task", choices=("grasp", "ik", "perception"), default="grasp")
     parser.add_argument(
         "--results",
         type=Path,
@@ -136,6 +302,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--maps", type=Path, help="the maps (default maps/grasp_cpu for the grasp)")
     parser.add_argument("--also", type=Path, action="append", default=[], help="another run")
     args = parser.parse_args(argv)
+    if args.task == "perception":
+        rows = read_perception(args.results or Path("results"))
+        sys.stdout.write(perception_report(rows) + "\n")
+        return
     results = args.results or Path({"grasp": "results/synthetic", "ik": "results"}[args.task])
     rows = read_trials(results, args.task)
     default_maps = {"grasp": "maps/grasp_cpu", "ik": "maps/ik_canonical"}[args.task]

@@ -134,3 +134,33 @@ def test_the_perception_table_is_the_count_of_its_executions():
         assert int(row["failures"]) == len(done) - len(ok), row
         assert int(row["seeds"]) == len({v["seed"] for v in scoped}), row
         assert float(row["successes_ci_low"]) <= len(ok) <= float(row["successes_ci_high"]), row
+
+
+def test_results_md_holds_the_perception_tables_as_written():
+    """RESULTS.md's perception tables (counts with intervals, GU's reductions, the paired tests,
+    the map against the world) are `taskpose-evaluate`'s `table_grasp.md`."""
+    text = (REPO / "RESULTS.md").read_text()
+    lines = [
+        line
+        for line in (RESULTS / "table_grasp.md").read_text().splitlines()
+        if line.startswith(("| ", "Ours (paper threshold) executed"))
+    ]
+    assert len(lines) > 20
+    for line in lines:
+        assert line in text, line
+
+
+def test_results_md_holds_what_derive_computes_of_the_perception_run():
+    """The scores against the world, the tracker's errors, the failed executions and the
+    threshold sweep, computed from `results/trials_grasp.csv`, stand in RESULTS.md as printed."""
+    out = derive("--task", "perception", "--results", str(RESULTS))
+    text = (REPO / "RESULTS.md").read_text()
+    lines = [
+        line
+        for line in out.splitlines()
+        if line.startswith(("| ", "Table seeds", "First-view occlusion", "Trials per object"))
+        or "area under the ROC" in line
+    ]
+    assert any("(tuned)" in line for line in lines)
+    for line in lines:
+        assert line in text, line
