@@ -227,7 +227,8 @@ def test_render_writes_png_frames(tmp_path):
 EVALUATE = [sys.executable, "-c", "from taskpose_mjx.cli import evaluate_main; evaluate_main()"]
 
 
-# Sweeps a 3-cell map and simulates the executed grasps: 72 s at load 12.
+# Sweeps a 3-cell map and simulates the executed grasps.
+@pytest.mark.slow  # 36 s on two idle cores
 def test_evaluate_writes_the_table_and_refuses_a_bad_task(tmp_path):
     tiny = [
         "mode=synthetic",

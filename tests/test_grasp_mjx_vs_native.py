@@ -104,9 +104,12 @@ def _small_set(cfg: grasp.GraspConfig, name: str):
     return errors[take], codes[take], [ms[i] for i in take]
 
 
-# One compilation per object: about 1 min for the one-hull box, 2-3 min for the four-hull bottle
-# on two idle cores, then 60 cells of 738 steps each.
-@pytest.mark.parametrize("name", JAX_OBJECTS)
+# One compilation per object, then 60 cells of 738 steps: 111 s for the one-hull box, 257 s for the
+# four-hull bottle on two idle cores. The bottle's is slow-marked to keep the default suite under
+# 15 minutes; it passes (kappa 0.925, docs/physics.md).
+@pytest.mark.parametrize(
+    "name", ["cracker_box", pytest.param("mustard_bottle", marks=pytest.mark.slow)]
+)
 def test_jax_agrees_with_native_on_small_stratified_sets(name):
     """20 native cells of each of failure, success and unstable: per-class recall >= 0.9 and
     kappa >= 0.85; on the cells both call a success, the object's rise and the pad forces agree."""

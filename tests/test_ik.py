@@ -191,7 +191,8 @@ def test_config_from_dict_takes_the_ik_sim_node_and_refuses_others():
         ik.config_from_dict({"object": obj, "sim": {"backend": "native"}})
 
 
-# Two compilations: 58 s at load 12.
+# Two compilations.
+@pytest.mark.slow  # 22 s on two idle cores
 def test_taskpose_sweep_task_ik_end_to_end(tmp_path):
     """`taskpose-sweep task=ik object=mug` on a small grid: tx, ty +-10 cm, rz periodic at pi/8."""
     command = [

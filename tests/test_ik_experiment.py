@@ -90,6 +90,7 @@ def tiny(tmp_path_factory):
     )
 
 
+@pytest.mark.slow  # 18 s on two idle cores
 def test_trials_depend_on_the_object_and_seed_not_on_the_others(tiny, tmp_path):
     """Trial seeds come from the seed and the object's name: the mug's trials are the same whether
     or not the cracker box runs first; the written table is the tally of the written trials."""

@@ -11,6 +11,7 @@ import sys
 
 import matplotlib.image
 import numpy as np
+import pytest
 
 SCRIPT = """
 import sys
@@ -51,6 +52,7 @@ def test_render_rollout_writes_frames_of_the_scene(tmp_path):
     assert np.abs(first - last).mean() > 0.005
 
 
+@pytest.mark.slow  # 15 s on two idle cores
 def test_ik_render_draws_the_cell_among_its_neighbours(tmp_path):
     """`taskpose-render task=ik` has its own picture: the cell's base pose from above."""
     from taskpose_mjx.sim import render
