@@ -30,9 +30,9 @@ AGREEMENT = Path(__file__).resolve().parent / "data" / "agreement"
 # The five real meshes: ../shared/ycb beside the checkout, or where TASKPOSE_YCB says (a GPU host).
 YCB = Path(os.environ.get("TASKPOSE_YCB", Path(__file__).resolve().parents[2] / "shared" / "ycb"))
 COACD_CACHE = Path(__file__).resolve().parent / "data" / "coacd"
-# impl=jax compiles for minutes on multi-hull objects on 2 CPU cores: the default suite runs 20 cells
-# per class of the one-hull box and the four-hull mustard bottle, the slow set their whole stored
-# sets (24 per class), the GPU all five real meshes with warp.
+# impl=jax compiles for minutes on multi-hull objects on 2 CPU cores: 20 cells per class of the
+# one-hull box (default suite) and of the four-hull mustard bottle (slow), the whole stored sets
+# (24 per class, slow), the GPU all five real meshes with warp.
 JAX_OBJECTS = ("cracker_box", "mustard_bottle")
 MIN_PER_CLASS = 20
 CLASSES = (Outcome.FAILURE, Outcome.SUCCESS, Outcome.UNSTABLE)
