@@ -158,9 +158,14 @@ def level_factors(grid: ErrorGrid, spec: RefineSpec) -> list[tuple[int, ...]]:
 
 def level_lattices(grid: ErrorGrid, spec: RefineSpec) -> list[Lattice]:
     """The lattice of every level, level 0 (the grid's) first."""
+    return lattices_of(grid, level_factors(grid, spec))
+
+
+def lattices_of(grid: ErrorGrid, factors: Sequence[tuple[int, ...]]) -> list[Lattice]:
+    """The lattice of level 0 (the grid's) and of each level refined by `factors` in turn."""
     out = [Lattice.of_grid(grid)]
-    for factors in level_factors(grid, spec):
-        out.append(out[-1].subdivided(factors))
+    for f in factors:
+        out.append(out[-1].subdivided(f))
     return out
 
 
@@ -271,10 +276,7 @@ class MultiscaleAcceptance:
     @functools.cached_property
     def lattices(self) -> tuple[Lattice, ...]:
         """The lattice of each level, level 0 first."""
-        out = [Lattice.of_grid(self.grid)]
-        for f in self.factors:
-            out.append(out[-1].subdivided(f))
-        return tuple(out)
+        return tuple(lattices_of(self.grid, self.factors))
 
     @property
     def depth(self) -> int:
@@ -431,10 +433,7 @@ class MultiscaleMap:
     @functools.cached_property
     def lattices(self) -> tuple[Lattice, ...]:
         """The lattice of each stored level, level 0 first."""
-        out = [Lattice.of_grid(self.grid)]
-        for f in self.factors:
-            out.append(out[-1].subdivided(f))
-        return tuple(out)
+        return tuple(lattices_of(self.grid, self.factors))
 
     def level_group(self, level: int) -> Any:
         """The Zarr group of a refined level (1 .. depth)."""
