@@ -6,6 +6,7 @@ with it in test_grasp_mjx_vs_native.py.
 
 import dataclasses
 import importlib.resources
+import itertools
 import json
 import shutil
 import subprocess
@@ -16,6 +17,7 @@ import jax.numpy as jp
 import mujoco
 import numpy as np
 import pytest
+import trimesh
 import yaml
 from scipy.spatial.transform import Rotation
 
@@ -406,3 +408,102 @@ def test_a_knocked_over_object_is_a_failure(real, tmp_path, monkeypatch):
     for ms, tilt in cells:
         assert tilt > 45.0 and not ms.stopped, (tilt, ms)
     np.testing.assert_array_equal(codes, Outcome.FAILURE)
+
+
+def _union_of_boxes(boxes) -> trimesh.Trimesh:
+    """A watertight mesh of a union of axis-aligned boxes ((lo, hi) corner pairs, metres): the
+    cells of the grid their faces cut, and the faces between a filled cell and an empty one."""
+    edges = [np.unique([corner[a] for box in boxes for corner in box]) for a in range(3)]
+    mids = [(e[1:] + e[:-1]) / 2 for e in edges]
+    filled = np.zeros([len(e) - 1 for e in edges], bool)
+    for lo, hi in boxes:
+        x, y, z = ((m > lo[a]) & (m < hi[a]) for a, m in enumerate(mids))
+        filled |= x[:, None, None] & y[None, :, None] & z[None, None, :]
+    padded = np.pad(filled, 1)
+    corners, faces = {}, []
+    for cell in zip(*np.nonzero(filled), strict=True):
+        for axis, side in itertools.product(range(3), (0, 1)):
+            neighbour = np.array(cell) + 1
+            neighbour[axis] += 2 * side - 1
+            if padded[tuple(neighbour)]:
+                continue
+            u, v = (axis + 1) % 3, (axis + 2) % 3
+            quad = []
+            for du, dv in ((0, 0), (1, 0), (1, 1), (0, 1)):  # counter-clockwise about +axis
+                k = list(cell)
+                k[axis] += side
+                k[u] += du
+                k[v] += dv
+                quad.append(corners.setdefault(tuple(k), len(corners)))
+            quad = quad if side else quad[::-1]
+            faces += [quad[:3], [quad[0], quad[2], quad[3]]]
+    grid = np.array(list(corners))
+    vertices = np.stack([edges[a][grid[:, a]] for a in range(3)], axis=1)
+    return trimesh.Trimesh(vertices, np.array(faces), process=True)
+
+
+def _box(x, y, z):
+    """A box from its three (lo, hi) extents in millimetres."""
+    return tuple(np.array(c) * 1e-3 for c in zip(x, y, z, strict=True))
+
+
+# A slotted bracket (a test-only object, passed as a mesh the way a user passes one): a frame
+# lying on the table, a front bar and a back bar joined by two side bars around a 11 mm slot, and
+# a post on the back bar reaching up to the palm's height. The top-down grasp puts the left
+# finger (8 mm thick) into the slot, 1.5 mm from either bar, and the right finger 42.5 mm beyond the
+# bracket's front, in the air. Closing, the left finger pushes the front bar; the bracket slides
+# until its post meets the end of the palm (the palm reaches 50 mm along the closing axis), the
+# couple of the pad's push and the palm's tips it until the back bar jams the finger from behind,
+# and it is lifted wedged on one finger against the palm, the right pad never touching it.
+BRACKET = [
+    _box((-20, 20), (5.5, 15.5), (0, 44)),  # front bar
+    _box((-20, -14), (-15.5, 15.5), (0, 44)),  # side bars, beside the finger (its bumps: +-11 mm)
+    _box((14, 20), (-15.5, 15.5), (0, 44)),
+    _box((-20, 20), (-15.5, -5.5), (0, 85)),  # back bar and post
+]
+# The tool 46.5 mm from the bracket's centre along the closing axis (tool y = -object y), its
+# fingertips 4 mm above the table.
+BRACKET_GRASP = objects.GraspPose((0.0, 0.0465, 0.023), (np.pi, 0.0, 0.0))
+
+
+def test_a_one_pad_lift_is_a_failure(tmp_path, monkeypatch):
+    """The bracket, lifted wedged between the left pad and the palm, rises 10 cm with the gripper,
+    clear of the table, and neither slides nor turns in the hand beyond the thresholds: with both
+    pads on it the cell would be a success; with one pad it is a failure. The same at the nominal
+    grasp and 0.5 mm / 0.5 degrees off along each error axis (no knife edge)."""
+    mesh = tmp_path / "bracket.obj"
+    _union_of_boxes(BRACKET).export(mesh)
+    monkeypatch.setenv("TASKPOSE_CACHE", str(tmp_path / "coacd"))  # CoACD: 4 hulls, seconds
+    cfg = grasp.default_config("cracker_box")
+    bracket = objects.ObjectConfig(
+        name="bracket", mass=0.25, friction=0.5, grasp=BRACKET_GRASP, mesh=str(mesh)
+    )
+    cfg = dataclasses.replace(cfg, object=bracket)
+    errors = [np.zeros(6)]
+    for axis, sign in itertools.product(range(6), (-1, 1)):
+        errors.append(np.zeros(6))
+        errors[-1][axis] = sign * (0.0005 if axis < 3 else np.radians(0.5))
+    codes, cells = _through_the_simulator(cfg, np.array(errors))
+    np.testing.assert_array_equal(codes, Outcome.FAILURE)
+    task = cfg.task
+    for ms, tilt in cells:
+        assert not ms.stopped and ms.finite, ms
+        assert 0.09 <= ms.rise <= 0.11 and ms.clearance > 0.09, ms  # it rose with the gripper
+        assert ms.touch[0] > 10 * task.touch_min and ms.touch[1] == 0.0, ms  # the left pad alone
+        assert 10.0 < tilt < 30.0, tilt  # tipped onto the finger
+        both = ms._replace(touch=np.full(2, ms.touch[0]))
+        assert grasp.classify(both, task, np) == Outcome.SUCCESS  # the one-pad rule decides
+    # At the end of the hold: the left pad's bumps and the palm hold the bracket, nothing else.
+    obj = objects.load_object(cfg.object)
+    m = scene.build_model(obj, cfg.gripper, cfg.sim)
+    params = grasp_native.native_params(cfg, m, obj.T_og)
+    d = mujoco.MjData(m)
+    pose = (a[0] for a in grasp_native.tool_poses(np.zeros((1, 6)), params))
+    grasp_native.measure(m, d, *pose, params)
+    body = params.index.object_body
+    touching = {
+        m.geom(int(b if m.geom_bodyid[a] == body else a)).name
+        for a, b in d.contact.geom[: d.ncon]
+        if body in (m.geom_bodyid[a], m.geom_bodyid[b])
+    }
+    assert touching == {f"left_bump_{i}" for i in range(4)} | {"palm"}, touching
