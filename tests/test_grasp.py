@@ -410,7 +410,7 @@ def test_a_knocked_over_object_is_a_failure(real, tmp_path, monkeypatch):
     np.testing.assert_array_equal(codes, Outcome.FAILURE)
 
 
-def _union_of_boxes(boxes) -> trimesh.Trimesh:
+def union_of_boxes(boxes) -> trimesh.Trimesh:
     """A watertight mesh of a union of axis-aligned boxes ((lo, hi) corner pairs, metres): the
     cells of the grid their faces cut, and the faces between a filled cell and an empty one."""
     edges = [np.unique([corner[a] for box in boxes for corner in box]) for a in range(3)]
@@ -442,7 +442,7 @@ def _union_of_boxes(boxes) -> trimesh.Trimesh:
     return trimesh.Trimesh(vertices, np.array(faces), process=True)
 
 
-def _box(x, y, z):
+def box_mm(x, y, z):
     """A box from its three (lo, hi) extents in millimetres."""
     return tuple(np.array(c) * 1e-3 for c in zip(x, y, z, strict=True))
 
@@ -456,14 +456,24 @@ def _box(x, y, z):
 # couple of the pad's push and the palm's tips it until the back bar jams the finger from behind,
 # and it is lifted wedged on one finger against the palm, the right pad never touching it.
 BRACKET = [
-    _box((-20, 20), (5.5, 15.5), (0, 44)),  # front bar
-    _box((-20, -14), (-15.5, 15.5), (0, 44)),  # side bars, beside the finger (its bumps: +-11 mm)
-    _box((14, 20), (-15.5, 15.5), (0, 44)),
-    _box((-20, 20), (-15.5, -5.5), (0, 85)),  # back bar and post
+    box_mm((-20, 20), (5.5, 15.5), (0, 44)),  # front bar
+    box_mm((-20, -14), (-15.5, 15.5), (0, 44)),  # side bars, beside the finger (its bumps: +-11 mm)
+    box_mm((14, 20), (-15.5, 15.5), (0, 44)),
+    box_mm((-20, 20), (-15.5, -5.5), (0, 85)),  # back bar and post
 ]
 # The tool 46.5 mm from the bracket's centre along the closing axis (tool y = -object y), its
 # fingertips 4 mm above the table.
 BRACKET_GRASP = objects.GraspPose((0.0, 0.0465, 0.023), (np.pi, 0.0, 0.0))
+
+
+def bracket_config(mesh: Path, boxes=BRACKET) -> grasp.GraspConfig:
+    """The grasp of the bracket (or of another union of boxes) written to `mesh` as an OBJ, the
+    object given as a user gives a real mesh (`object.mesh`); 0.25 kg, friction 0.5."""
+    union_of_boxes(boxes).export(mesh)
+    bracket = objects.ObjectConfig(
+        name="bracket", mass=0.25, friction=0.5, grasp=BRACKET_GRASP, mesh=str(mesh)
+    )
+    return dataclasses.replace(grasp.default_config("cracker_box"), object=bracket)
 
 
 def test_a_one_pad_lift_is_a_failure(tmp_path, monkeypatch):
@@ -471,14 +481,8 @@ def test_a_one_pad_lift_is_a_failure(tmp_path, monkeypatch):
     clear of the table, and neither slides nor turns in the hand beyond the thresholds: with both
     pads on it the cell would be a success; with one pad it is a failure. The same at the nominal
     grasp and 0.5 mm / 0.5 degrees off along each error axis (no knife edge)."""
-    mesh = tmp_path / "bracket.obj"
-    _union_of_boxes(BRACKET).export(mesh)
     monkeypatch.setenv("TASKPOSE_CACHE", str(tmp_path / "coacd"))  # CoACD: 4 hulls, seconds
-    cfg = grasp.default_config("cracker_box")
-    bracket = objects.ObjectConfig(
-        name="bracket", mass=0.25, friction=0.5, grasp=BRACKET_GRASP, mesh=str(mesh)
-    )
-    cfg = dataclasses.replace(cfg, object=bracket)
+    cfg = bracket_config(tmp_path / "bracket.obj")
     errors = [np.zeros(6)]
     for axis, sign in itertools.product(range(6), (-1, 1)):
         errors.append(np.zeros(6))
