@@ -6,6 +6,7 @@ Subcommands (each writes its raw results as JSON under --out and prints a markdo
     python benchmarks/physics.py scan         # near-grasp cells: every measure, per object
     python benchmarks/physics.py thresholds   # slip / turn distributions of the lifted scan cells
     python benchmarks/physics.py timestep     # outcomes at the timestep and at half of it
+    python benchmarks/physics.py timestep --timestep 0.002 --objects mug   # from 2 ms against 1 ms
     python benchmarks/physics.py select       # stratified agreement cells -> tests/data/agreement
     python benchmarks/physics.py rim          # a rim grasp (bowl, mug): tilt, radius, height
 
@@ -283,19 +284,34 @@ def cmd_thresholds(args, pool):
 
 
 def cmd_timestep(args, pool):
-    """Outcomes of the same near-grasp cells at the timestep and at half of it (and iterations)."""
+    """Outcomes of the same near-grasp cells at the timestep and at half of it (and iterations).
+
+    The base timestep is the config's, or `--timestep` (a study of another setting: the default
+    stays as it is); the results go to `timestep_<which>.json`, or `timestep_<which>_<dt>.json`.
+    """
     cfgs = object_configs(args.mesh_dir, args.which)
     if args.objects:
         cfgs = {k: v for k, v in cfgs.items() if k in args.objects}
+    if args.timestep is not None:
+        cfgs = {k: with_sim(v, timestep=args.timestep) for k, v in cfgs.items()}
+    out_name = f"timestep_{args.which}" + (f"_{args.timestep:g}" if args.timestep else "")
     errors = near_cells(args.cells, args.seed + 1)
     payload = {"errors": errors.tolist(), "objects": {}}
     lines = [
-        "| object | cells | base outcomes (F/S/U/I) | variant | changed | changed % | variant outcomes |",
-        "| --- | ---: | --- | --- | ---: | ---: | --- |",
+        "| object | cells | base outcomes (F/S/U/I) | variant | changed | changed % "
+        "| variant outcomes | CPU s per cell (base / variant) |",
+        "| --- | ---: | --- | --- | ---: | ---: | --- | --- |",
     ]
+
+    def timed(c: grasp.GraspConfig) -> tuple[np.ndarray, float | None]:
+        # CPU time per cell, in this process only (a pool's workers are not counted).
+        t0 = time.process_time()
+        codes = np.array([r["code"] for r in measure_all(c, errors, pool)])
+        return codes, (time.process_time() - t0) / len(errors) if pool is None else None
+
     for label, cfg in cfgs.items():
-        base = np.array([r["code"] for r in measure_all(cfg, errors, pool)])
-        payload["objects"][label] = {"base": base.tolist()}
+        base, base_cpu = timed(cfg)
+        payload["objects"][label] = {"base": base.tolist(), "cpu_s_per_cell": {"base": base_cpu}}
         variants = {
             f"timestep {cfg.sim.timestep / 2:g}": with_sim(
                 cfg,
@@ -308,16 +324,18 @@ def cmd_timestep(args, pool):
         for name, vcfg in variants.items():
             if args.only_timestep and not name.startswith("timestep"):
                 continue
-            codes = np.array([r["code"] for r in measure_all(vcfg, errors, pool)])
+            codes, cpu = timed(vcfg)
             payload["objects"][label][name] = codes.tolist()
+            payload["objects"][label]["cpu_s_per_cell"][name] = cpu
             changed = int((codes != base).sum())
             cnt = lambda c: "/".join(str(int((c == k).sum())) for k in CODES)  # noqa: E731
+            cost = f"{base_cpu:.3f} / {cpu:.3f}" if cpu is not None else "(pool)"
             lines.append(
                 f"| {label} | {len(errors)} | {cnt(base)} | {name} | {changed} "
-                f"| {100 * changed / len(errors):.2f} | {cnt(codes)} |"
+                f"| {100 * changed / len(errors):.2f} | {cnt(codes)} | {cost} |"
             )
             print(lines[-1], flush=True)
-        write(args.out, f"timestep_{args.which}", payload, "\n".join(lines))
+        write(args.out, out_name, payload, "\n".join(lines))
 
 
 def cmd_select(args, pool):
@@ -441,6 +459,9 @@ def main():
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--per-class", type=int, default=24)
     p.add_argument("--only-timestep", action="store_true")
+    p.add_argument(
+        "--timestep", type=float, default=None, help="timestep: the base step (default: config's)"
+    )
     p.add_argument("--wide", action="store_true", help="scan: the wide grid, to top classes up")
     p.add_argument("--topup", action="store_true", help="scan: more near cells, to top up")
     p.add_argument(
