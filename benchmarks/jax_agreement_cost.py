@@ -132,6 +132,7 @@ def main():
             "recall": a["recall"],
             "kappa": a["kappa"],
             "load_1min": os.getloadavg()[0],
+            "xla_flags": os.environ.get("XLA_FLAGS", ""),
         }
         rows.append(row)
         print(
