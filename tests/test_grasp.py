@@ -448,9 +448,9 @@ def box_mm(x, y, z):
 
 
 # A slotted bracket (a test-only object, passed as a mesh the way a user passes one): a frame
-# lying on the table, a front bar and a back bar joined by two side bars around a 11 mm slot, and
+# lying on the table, a front bar and a back bar joined by two side bars around an 11 mm slot, and
 # a post on the back bar reaching up to the palm's height. The top-down grasp puts the left
-# finger (8 mm thick) into the slot, 1.5 mm from either bar, and the right finger 42.5 mm beyond the
+# finger (8 mm thick) into the slot, 1.5 mm from either bar, and the right finger 73.5 mm beyond the
 # bracket's front, in the air. Closing, the left finger pushes the front bar; the bracket slides
 # until its post meets the end of the palm (the palm reaches 50 mm along the closing axis), the
 # couple of the pad's push and the palm's tips it until the back bar jams the finger from behind,
