@@ -144,6 +144,34 @@ def test_jax_agrees_with_native_on_stratified_cells(name):
     _check(native, got, f"{name} jax")
 
 
+@pytest.mark.slow  # one compilation of the four-hull bracket and 13 cells: about 100 s
+def test_jax_agrees_with_native_on_the_one_pad_lift(tmp_path, monkeypatch):
+    """The named one-pad case (test_grasp.py's slotted bracket, wedged on the left finger against
+    the palm): jax lifts it as native MuJoCo does, on the left pad alone, and calls it a failure."""
+    from test_grasp import bracket_config
+
+    monkeypatch.setenv("TASKPOSE_CACHE", str(tmp_path / "coacd"))
+    cfg = bracket_config(tmp_path / "bracket.obj")
+    errors = np.zeros((13, 6))
+    for i, (axis, sign) in enumerate((a, s) for a in range(6) for s in (-1, 1)):
+        errors[i + 1, axis] = sign * (0.0005 if axis < 3 else np.radians(0.5))
+    want, ms = _native_measures(cfg, errors)
+    obj = objects.load_object(cfg.object)
+    m = scene.build_model(obj, cfg.gripper, cfg.sim)
+    params = grasp_mjx.device_params(grasp.rollout_params(cfg, m, obj.T_og, "jax", len(errors)))
+    got = jax.jit(jax.vmap(grasp_mjx.measure, in_axes=(None, 0, None)))(
+        mjx.put_model(m, impl="jax"), jp.asarray(errors, jp.float32), params
+    )
+    codes = np.asarray(jax.vmap(lambda x: grasp.classify(x, cfg.task, jp))(got))
+    np.testing.assert_array_equal(want, Outcome.FAILURE)
+    np.testing.assert_array_equal(codes, want)
+    touch = np.asarray(got.touch)
+    assert np.all(touch[:, 1] == 0.0) and np.all(touch[:, 0] > 10 * cfg.task.touch_min), touch
+    np.testing.assert_allclose(touch[:, 0], [x.touch[0] for x in ms], rtol=0.1)
+    np.testing.assert_allclose(np.asarray(got.rise), [x.rise for x in ms], atol=3e-3)
+    assert not np.asarray(got.stopped).any()
+
+
 @pytest.mark.slow
 def test_simulate_mjx_pads_and_batches_without_changing_outcomes():
     errors = _cells("cracker_box")[::8]
