@@ -7,10 +7,16 @@ peak wrist force and whether the stop fired; agreement (per-class recall, kappa)
 --out.
 
     python benchmarks/jax_agreement.py --objects cracker_box mustard_bottle
+    python benchmarks/jax_agreement.py --objects cracker_box_real   # the YCB mesh
+
+An object `<name>_real` is the real YCB mesh of `<name>` (../shared/ycb, hulls from
+tests/data/coacd) with its stored set `tests/data/agreement/<name>_real.json`.
 """
 
 import argparse
+import dataclasses
 import json
+import os
 import time
 from pathlib import Path
 
@@ -36,10 +42,14 @@ def main():
     p.add_argument("--per-class", type=int, default=20)
     p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "physics")
     args = p.parse_args()
+    os.environ.setdefault("TASKPOSE_CACHE", str(ROOT / "tests" / "data" / "coacd"))
     for name in args.objects:
         stored = json.loads((ROOT / "tests" / "data" / "agreement" / f"{name}.json").read_text())
         errors = np.asarray(stored["errors"], float)
-        cfg = grasp.default_config(name)
+        cfg = grasp.default_config(name.removesuffix("_real"))
+        if name.endswith("_real"):
+            mesh = ROOT.parent / "shared" / "ycb" / objects.YCB_IDS[name[:-5]] / "textured.obj"
+            cfg = dataclasses.replace(cfg, object=dataclasses.replace(cfg.object, mesh=str(mesh)))
         obj = objects.load_object(cfg.object)
         m = scene.build_model(obj, cfg.gripper, cfg.sim)
         params = grasp.rollout_params(cfg, m, obj.T_og, "jax", len(errors))
