@@ -36,6 +36,29 @@ ROOT = Path(__file__).resolve().parents[1]
 CLASSES = (Outcome.FAILURE, Outcome.SUCCESS, Outcome.UNSTABLE)
 
 
+def stored_case(name: str):
+    """An object's stored agreement cells and what simulates them.
+
+    Args:
+        name: an object's name, or `<name>_real` for its real YCB mesh.
+
+    Returns:
+        (errors (N, 6), the object's default grasp config, the loaded object, its native model).
+    """
+    stored = json.loads((ROOT / "tests" / "data" / "agreement" / f"{name}.json").read_text())
+    cfg = grasp.default_config(name.removesuffix("_real"))
+    if name.endswith("_real"):
+        mesh = ROOT.parent / "shared" / "ycb" / objects.YCB_IDS[name[:-5]] / "textured.obj"
+        cfg = dataclasses.replace(cfg, object=dataclasses.replace(cfg.object, mesh=str(mesh)))
+    obj = objects.load_object(cfg.object)
+    return (
+        np.asarray(stored["errors"], float),
+        cfg,
+        obj,
+        scene.build_model(obj, cfg.gripper, cfg.sim),
+    )
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--objects", nargs="+", default=["cracker_box", "mustard_bottle"])
@@ -44,14 +67,7 @@ def main():
     args = p.parse_args()
     os.environ.setdefault("TASKPOSE_CACHE", str(ROOT / "tests" / "data" / "coacd"))
     for name in args.objects:
-        stored = json.loads((ROOT / "tests" / "data" / "agreement" / f"{name}.json").read_text())
-        errors = np.asarray(stored["errors"], float)
-        cfg = grasp.default_config(name.removesuffix("_real"))
-        if name.endswith("_real"):
-            mesh = ROOT.parent / "shared" / "ycb" / objects.YCB_IDS[name[:-5]] / "textured.obj"
-            cfg = dataclasses.replace(cfg, object=dataclasses.replace(cfg.object, mesh=str(mesh)))
-        obj = objects.load_object(cfg.object)
-        m = scene.build_model(obj, cfg.gripper, cfg.sim)
+        errors, cfg, obj, m = stored_case(name)
         params = grasp.rollout_params(cfg, m, obj.T_og, "jax", len(errors))
         poses = grasp_native.tool_poses(errors, params)
         d = mujoco.MjData(m)

@@ -17,7 +17,6 @@ tests/data/coacd) with its stored set `tests/data/agreement/<name>_real.json`.
 """
 
 import argparse
-import dataclasses
 import json
 import os
 import time
@@ -55,25 +54,17 @@ def main():
     import mujoco
     import numpy as np
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
+    from jax_agreement import stored_case  # this script's folder: the same stored cells
     from mujoco import mjx
 
     from taskpose_mjx.outcomes import Outcome
-    from taskpose_mjx.sim import objects
     from taskpose_mjx.sim.agreement import agreement
-    from taskpose_mjx.sim.scenes import grasp as scene
     from taskpose_mjx.sim.tasks import grasp, grasp_mjx, grasp_native
 
     classes = (Outcome.FAILURE, Outcome.SUCCESS, Outcome.UNSTABLE)
     rows = []
     for name in args.objects:
-        stored = json.loads((ROOT / "tests" / "data" / "agreement" / f"{name}.json").read_text())
-        errors = np.asarray(stored["errors"], float)
-        cfg = grasp.default_config(name.removesuffix("_real"))
-        if name.endswith("_real"):
-            mesh = ROOT.parent / "shared" / "ycb" / objects.YCB_IDS[name[:-5]] / "textured.obj"
-            cfg = dataclasses.replace(cfg, object=dataclasses.replace(cfg.object, mesh=str(mesh)))
-        obj = objects.load_object(cfg.object)
-        m = scene.build_model(obj, cfg.gripper, cfg.sim)
+        errors, cfg, obj, m = stored_case(name)
         params = grasp.rollout_params(cfg, m, obj.T_og, "jax", len(errors))
         with Clock() as native_clock:
             poses = grasp_native.tool_poses(errors, params)

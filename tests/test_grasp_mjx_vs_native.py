@@ -90,6 +90,17 @@ def _check(native: np.ndarray, got: np.ndarray, label: str) -> None:
     assert min(a["recall"].values()) >= 0.9 and a["kappa"] >= 0.85, a
 
 
+def _jax_measures(cfg: grasp.GraspConfig, errors: np.ndarray):
+    """MJX jax's measures of `errors` in one compiled batch, and their outcome codes."""
+    obj = objects.load_object(cfg.object)
+    m = scene.build_model(obj, cfg.gripper, cfg.sim)
+    params = grasp_mjx.device_params(grasp.rollout_params(cfg, m, obj.T_og, "jax", len(errors)))
+    got = jax.jit(jax.vmap(grasp_mjx.measure, in_axes=(None, 0, None)))(
+        mjx.put_model(m, impl="jax"), jp.asarray(errors, jp.float32), params
+    )
+    return got, np.asarray(jax.vmap(lambda x: grasp.classify(x, cfg.task, jp))(got))
+
+
 def _small_set(cfg: grasp.GraspConfig, name: str):
     """The first `MIN_PER_CLASS` stored cells of each class as native MuJoCo simulates them now,
     with their native measures (a physics change that empties a class fails here, loudly)."""
@@ -115,13 +126,7 @@ def test_jax_agrees_with_native_on_small_stratified_sets(name):
     kappa >= 0.85; on the cells both call a success, the object's rise and the pad forces agree."""
     cfg = _cfg(name, impl="jax")
     errors, want, ms = _small_set(cfg, name)
-    obj = objects.load_object(cfg.object)
-    m = scene.build_model(obj, cfg.gripper, cfg.sim)
-    params = grasp_mjx.device_params(grasp.rollout_params(cfg, m, obj.T_og, "jax", len(errors)))
-    got = jax.jit(jax.vmap(grasp_mjx.measure, in_axes=(None, 0, None)))(
-        mjx.put_model(m, impl="jax"), jp.asarray(errors, jp.float32), params
-    )
-    codes = np.asarray(jax.vmap(lambda x: grasp.classify(x, cfg.task, jp))(got))
+    got, codes = _jax_measures(cfg, errors)
     both = (want == Outcome.SUCCESS) & (codes == Outcome.SUCCESS)
     assert both.sum() >= MIN_PER_CLASS // 2
     rise = np.array([x.rise for x in ms])
@@ -156,13 +161,7 @@ def test_jax_agrees_with_native_on_the_one_pad_lift(tmp_path, monkeypatch):
     for i, (axis, sign) in enumerate((a, s) for a in range(6) for s in (-1, 1)):
         errors[i + 1, axis] = sign * (0.0005 if axis < 3 else np.radians(0.5))
     want, ms = _native_measures(cfg, errors)
-    obj = objects.load_object(cfg.object)
-    m = scene.build_model(obj, cfg.gripper, cfg.sim)
-    params = grasp_mjx.device_params(grasp.rollout_params(cfg, m, obj.T_og, "jax", len(errors)))
-    got = jax.jit(jax.vmap(grasp_mjx.measure, in_axes=(None, 0, None)))(
-        mjx.put_model(m, impl="jax"), jp.asarray(errors, jp.float32), params
-    )
-    codes = np.asarray(jax.vmap(lambda x: grasp.classify(x, cfg.task, jp))(got))
+    got, codes = _jax_measures(cfg, errors)
     np.testing.assert_array_equal(want, Outcome.FAILURE)
     np.testing.assert_array_equal(codes, want)
     touch = np.asarray(got.touch)
