@@ -206,11 +206,87 @@ def error_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+# Kinds of tracker error a failed view has (RESULTS.md): laterally off by more than the grid's
+# 1.5 cm half-extent past its last cell (the wrong-face modes: the box seen turned, the bottle
+# half-turned and shifted), else off in height by more than half the translation step, outside
+# the reduced grid's one tz cell (the height slides), else small.
+LATERAL = 0.015
+HEIGHT = 0.005
+
+
+def error_kind(e: np.ndarray) -> str:
+    """`wrong face`, `height slide` or `small` for a true error `(tx, ty, tz, rx, ry, rz)`."""
+    if np.hypot(e[0], e[1]) > LATERAL:
+        return "wrong face"
+    return "height slide" if abs(e[2]) > HEIGHT else "small"
+
+
+def failure_kinds(rows: list[dict]) -> str:
+    """The failures of every table view and of BE's and Ours's executions, by kind of error."""
+    kinds = ("wrong face", "height slide", "small")
+    lines = [
+        "| failures of | all | " + " | ".join(kinds) + " | unoccluded (of the height slides) |",
+        "|---|---|---|---|---|---|",
+    ]
+    groups = {"every table view": [v for v in _views(rows) if not v["ok"]]}
+    for m, thresholds in (("BE", "paper"), ("Ours", "paper"), ("Ours", "tuned")):
+        groups[f"{m} ({thresholds})"] = [
+            r
+            for r in rows
+            if (r["method"], r["thresholds"], r["split"]) == (m, thresholds, "table")
+            and r["executes"]
+            and not r["ok"]
+        ]
+    for label, failed in groups.items():
+        kind = [error_kind(r["true_error"]) for r in failed]
+        slides = [r for r, k in zip(failed, kind, strict=True) if k == "height slide"]
+        unoccluded = sum(r["true_occlusion"] < 0.05 for r in slides)
+        lines.append(
+            f"| {label} | {len(failed)} | "
+            + " | ".join(str(kind.count(k)) for k in kinds)
+            + f" | {unoccluded} |"
+        )
+    return "\n".join(lines)
+
+
+def physics_change(rows: list[dict], before: list[dict]) -> str:
+    """The same table views under an earlier run's physics (`--before`): the tracker is seeded per
+    trial, so its estimates match and only the maps' verdicts and the world's outcomes can differ."""
+    now = {(v["seed"], v["object"], v["trial"], v["view"]): v for v in _views(rows)}
+    then = {(v["seed"], v["object"], v["trial"], v["view"]): v for v in _views(before)}
+    keys = sorted(now.keys() & then.keys())
+    if not keys:
+        return "(no table view in both runs)"
+    drift = max(float(np.abs(now[k]["true_error"] - then[k]["true_error"]).max()) for k in keys)
+    pairs = [(then[k], now[k]) for k in keys]
+    dp = np.array([b["p_success"] - a["p_success"] for a, b in pairs])
+    lines = [
+        "| views in both runs | success then, failure now | failure then, success now | "
+        "failures then | failures now | map's verdict changed | median abs. change of P |",
+        "|---|---|---|---|---|---|---|",
+        f"| {len(keys)} | {sum(a['ok'] and not b['ok'] for a, b in pairs)} | "
+        f"{sum(b['ok'] and not a['ok'] for a, b in pairs)} | {sum(not a['ok'] for a, _ in pairs)} | "
+        f"{sum(not b['ok'] for _, b in pairs)} | "
+        f"{sum(a['map_accepts'] != b['map_accepts'] for a, b in pairs)} | "
+        f"{np.median(np.abs(dp)):.2g} |",
+        "",
+        f"Largest difference of a true error between the runs: {drift:.3g}. Failures by kind "
+        "then / now: "
+        + "; ".join(
+            f"{k} {sum(not a['ok'] and error_kind(a['true_error']) == k for a, _ in pairs)} / "
+            f"{sum(not b['ok'] and error_kind(b['true_error']) == k for _, b in pairs)}"
+            for k in ("wrong face", "height slide", "small")
+        )
+        + ".",
+    ]
+    return "\n".join(lines)
+
+
 def perception_failures(rows: list[dict]) -> str:
     """Every failed execution of BE and Ours (paper thresholds) on the table seeds."""
     lines = [
-        "| method | seed | object | trial | level | view | occlusion | P | confidence | true error (mm, deg) | map |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| method | seed | object | trial | level | view | occlusion | P | confidence | true error (mm, deg) | kind | map |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for m in ("BE", "Ours"):
         for r in rows:
@@ -224,7 +300,7 @@ def perception_failures(rows: list[dict]) -> str:
             lines.append(
                 f"| {m} | {r['seed']} | {r['object']} | {r['trial']} | {r['level']:g} | "
                 f"{r['view']} | {r['true_occlusion']:.2f} | {r['p_success']:.3f} | "
-                f"{r['tracker_confidence']:.2f} | {shown} | "
+                f"{r['tracker_confidence']:.2f} | {shown} | {error_kind(e)} | "
                 f"{'accepts' if r['map_accepts'] else 'rejects'} |"
             )
     return "\n".join(lines)
@@ -262,8 +338,9 @@ def threshold_sweep(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def perception_report(rows: list[dict]) -> str:
-    """RESULTS.md's analysis of the perception run (module docstring)."""
+def perception_report(rows: list[dict], before: list[dict] | None = None) -> str:
+    """RESULTS.md's analysis of the perception run (module docstring); with `before` (the rows of
+    an earlier run of the same trials), how its views' outcomes changed."""
     seeds = sorted({r["seed"] for r in rows if r["split"] == "table"})
     n = len({(r["seed"], r["object"], r["trial"]) for r in _views(rows)})
     out = [f"Table seeds {', '.join(map(str, seeds))}: {n} trials.", ""]
@@ -287,7 +364,10 @@ def perception_report(rows: list[dict]) -> str:
     out += ["## The scores against the world", "", score_bins(rows)]
     out += ["", "## The tracker's errors", "", error_table(rows)]
     out += ["", "## Failed executions (paper thresholds)", "", perception_failures(rows)]
+    out += ["", "## Failures by kind of tracker error", "", failure_kinds(rows)]
     out += ["", "## The threshold sweep (table seeds)", "", threshold_sweep(rows)]
+    if before is not None:
+        out += ["", "## The same views under the earlier physics", "", physics_change(rows, before)]
     return "\n".join(out)
 
 
@@ -301,10 +381,16 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--maps", type=Path, help="the maps (default maps/grasp_cpu for the grasp)")
     parser.add_argument("--also", type=Path, action="append", default=[], help="another run")
+    parser.add_argument(
+        "--before",
+        type=Path,
+        help="perception: the folder of an earlier run's trials_grasp.csv (same trials, other physics)",
+    )
     args = parser.parse_args(argv)
     if args.task == "perception":
         rows = read_perception(args.results or Path("results"))
-        sys.stdout.write(perception_report(rows) + "\n")
+        before = read_perception(args.before) if args.before else None
+        sys.stdout.write(perception_report(rows, before) + "\n")
         return
     results = args.results or Path({"grasp": "results/synthetic", "ik": "results"}[args.task])
     rows = read_trials(results, args.task)
