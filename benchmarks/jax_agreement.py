@@ -59,6 +59,36 @@ def stored_case(name: str):
     )
 
 
+def native_against_jax(cfg: grasp.GraspConfig, m, mx, run, errors: np.ndarray, params):
+    """Native MuJoCo and a jitted MJX jax batch (`run(mx, errors, params)`) on the same cells.
+
+    Returns:
+        (native measures, jax measures, the comparison the one-off studies record: both codes,
+        both peak wrist forces, agreement, recall, kappa and the jax batch's wall time).
+    """
+    native = grasp_native.measure_cells(m, mujoco.MjData(m), errors, params)
+    t0 = time.perf_counter()
+    ms = run(mx, jp.asarray(errors, jp.float32), grasp_mjx.device_params(params))
+    jax_codes = np.asarray(jax.vmap(lambda x: grasp.classify(x, cfg.task, jp))(ms))
+    wall = time.perf_counter() - t0
+    native_codes = np.array([grasp.classify(x, cfg.task, np) for x in native])
+    a = agreement(native_codes, jax_codes)
+    return (
+        native,
+        ms,
+        {
+            "native": native_codes.tolist(),
+            "jax": jax_codes.tolist(),
+            "native_peak": [float(x.peak_force) for x in native],
+            "jax_peak": np.asarray(ms.peak_force).tolist(),
+            "agree": float(np.mean(native_codes == jax_codes)),
+            "kappa": a["kappa"],
+            "recall": a["recall"],
+            "jax_wall_s": wall,
+        },
+    )
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--objects", nargs="+", default=["cracker_box", "mustard_bottle"])
@@ -69,11 +99,7 @@ def main():
     for name in args.objects:
         errors, cfg, obj, m = stored_case(name)
         params = grasp.rollout_params(cfg, m, obj.T_og, "jax", len(errors))
-        poses = grasp_native.tool_poses(errors, params)
-        d = mujoco.MjData(m)
-        native = [
-            grasp_native.measure(m, d, *(a[i] for a in poses), params) for i in range(len(errors))
-        ]
+        native = grasp_native.measure_cells(m, mujoco.MjData(m), errors, params)
         codes = np.array([grasp.classify(x, cfg.task, np) for x in native])
         take = np.concatenate([np.flatnonzero(codes == k)[: args.per_class] for k in CLASSES])
         t0 = time.perf_counter()

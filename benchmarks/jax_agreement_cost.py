@@ -67,13 +67,9 @@ def main():
         errors, cfg, obj, m = stored_case(name)
         params = grasp.rollout_params(cfg, m, obj.T_og, "jax", len(errors))
         with Clock() as native_clock:
-            poses = grasp_native.tool_poses(errors, params)
-            d = mujoco.MjData(m)
             native = [
-                grasp.classify(
-                    grasp_native.measure(m, d, *(a[i] for a in poses), params), cfg.task, np
-                )
-                for i in range(len(errors))
+                grasp.classify(x, cfg.task, np)
+                for x in grasp_native.measure_cells(m, mujoco.MjData(m), errors, params)
             ]
         codes = np.array(native)
         take = np.concatenate([np.flatnonzero(codes == k)[: args.per_class] for k in classes])

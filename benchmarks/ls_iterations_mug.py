@@ -27,14 +27,8 @@ def codes(cfg: grasp.GraspConfig, errors: np.ndarray, **sim) -> np.ndarray:
     obj = objects.load_object(c.object)
     m = scene.build_model(obj, c.gripper, c.sim)
     p = grasp_native.native_params(c, m, obj.T_og)
-    d = mujoco.MjData(m)
-    poses = grasp_native.tool_poses(errors, p)
-    return np.array(
-        [
-            grasp.classify(grasp_native.measure(m, d, *(a[i] for a in poses), p), c.task, np)
-            for i in range(len(errors))
-        ]
-    )
+    ms = grasp_native.measure_cells(m, mujoco.MjData(m), errors, p)
+    return np.array([grasp.classify(x, c.task, np) for x in ms])
 
 
 def main():

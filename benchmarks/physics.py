@@ -75,10 +75,8 @@ def _measure_cells(cfg: grasp.GraspConfig, errors: np.ndarray) -> list[dict]:
         _WORKER.clear()
         _WORKER[key] = (m, mujoco.MjData(m), params)
     m, d, p = _WORKER[key]
-    poses = grasp_native.tool_poses(errors, p)
     out = []
-    for i in range(len(errors)):
-        ms = grasp_native.measure(m, d, *(a[i] for a in poses), p)
+    for ms in grasp_native.measure_cells(m, d, errors, p):
         row = {k: np.asarray(v, float).tolist() for k, v in ms._asdict().items()}
         row["code"] = int(grasp.classify(ms, cfg.task, np))
         out.append(row)

@@ -11,19 +11,16 @@ both peak (filtered) wrist forces before closing and whether each stopped. Write
 import argparse
 import dataclasses
 import json
-import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jp
-import mujoco
 import numpy as np
+from jax_agreement import native_against_jax  # this script's folder
 from mujoco import mjx
 
 from taskpose_mjx.sim import objects
-from taskpose_mjx.sim.agreement import agreement
 from taskpose_mjx.sim.scenes import grasp as scene
-from taskpose_mjx.sim.tasks import grasp, grasp_mjx, grasp_native
+from taskpose_mjx.sim.tasks import grasp, grasp_mjx
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -50,41 +47,24 @@ def main():
     base = grasp.rollout_params(cfg, m, obj.T_og, "jax", len(errors))
     run = jax.jit(jax.vmap(grasp_mjx.measure, in_axes=(None, 0, None)))
     mx = mjx.put_model(m, impl="jax")
-    d = mujoco.MjData(m)
     rows = []
     for tau in args.filters:
         gain = np.asarray(cfg.sim.timestep / (tau + cfg.sim.timestep))
         params = dataclasses.replace(base, stop_gain=gain)
-        poses = grasp_native.tool_poses(errors, params)
-        native = [
-            grasp_native.measure(m, d, *(a[i] for a in poses), params) for i in range(len(errors))
-        ]
-        t0 = time.perf_counter()
-        ms = run(mx, jp.asarray(errors, jp.float32), grasp_mjx.device_params(params))
-        jax_codes = np.asarray(jax.vmap(lambda x: grasp.classify(x, cfg.task, jp))(ms))
-        wall = time.perf_counter() - t0
-        native_codes = np.array([grasp.classify(x, cfg.task, np) for x in native])
-        a = agreement(native_codes, jax_codes)
+        native, ms, both = native_against_jax(cfg, m, mx, run, errors, params)
         row = {
             "filter_s": tau,
             "tolerance": cfg.sim.tolerance,
             "cells": cells,
-            "native": native_codes.tolist(),
-            "jax": jax_codes.tolist(),
-            "native_peak": [float(x.peak_force) for x in native],
-            "jax_peak": np.asarray(ms.peak_force).tolist(),
+            **both,
             "native_stopped": [bool(x.stopped) for x in native],
             "jax_stopped": np.asarray(ms.stopped).tolist(),
-            "agree": float(np.mean(native_codes == jax_codes)),
-            "kappa": a["kappa"],
-            "recall": a["recall"],
-            "jax_wall_s": wall,
         }
         rows.append(row)
         print(
-            f"filter {tau:g} s: agree {row['agree']:.3f} kappa {a['kappa']:.3f} recall {a['recall']} "
-            f"native {np.bincount(native_codes, minlength=5)[1:].tolist()} "
-            f"jax {np.bincount(jax_codes, minlength=5)[1:].tolist()} ({wall:.0f} s)",
+            f"filter {tau:g} s: agree {row['agree']:.3f} kappa {row['kappa']:.3f} "
+            f"recall {row['recall']} native {np.bincount(row['native'], minlength=5)[1:].tolist()} "
+            f"jax {np.bincount(row['jax'], minlength=5)[1:].tolist()} ({row['jax_wall_s']:.0f} s)",
             flush=True,
         )
         args.out.mkdir(parents=True, exist_ok=True)

@@ -14,19 +14,17 @@ numbers are traced). Per variant: both codes, peak wrist forces, agreement. Writ
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jp
 import mujoco
 import numpy as np
+from jax_agreement import native_against_jax  # this script's folder
 from mujoco import mjx
 
 from taskpose_mjx.sim import objects
-from taskpose_mjx.sim.agreement import agreement
 from taskpose_mjx.sim.scenes import grasp as scene
-from taskpose_mjx.sim.tasks import grasp, grasp_mjx, grasp_native
+from taskpose_mjx.sim.tasks import grasp, grasp_mjx
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -49,43 +47,26 @@ def main():
     m = scene.build_model(obj, cfg.gripper, cfg.sim)
     table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table")
     run = jax.jit(jax.vmap(grasp_mjx.measure, in_axes=(None, 0, None)))
-    d = mujoco.MjData(m)
     rows = []
     for tc, dmax in zip(args.timeconsts, dmaxes, strict=True):
         m.geom_solref[table, 0] = tc
         if dmax is not None:
             m.geom_solimp[table, 1] = dmax
         params = grasp.rollout_params(cfg, m, obj.T_og, "jax", len(errors))  # rests anew
-        poses = grasp_native.tool_poses(errors, params)
-        native = [
-            grasp_native.measure(m, d, *(a[i] for a in poses), params) for i in range(len(errors))
-        ]
-        t0 = time.perf_counter()
-        mx = mjx.put_model(m, impl="jax")
-        ms = run(mx, jp.asarray(errors, jp.float32), grasp_mjx.device_params(params))
-        jax_codes = np.asarray(jax.vmap(lambda x: grasp.classify(x, cfg.task, jp))(ms))
-        wall = time.perf_counter() - t0
-        native_codes = np.array([grasp.classify(x, cfg.task, np) for x in native])
-        a = agreement(native_codes, jax_codes)
+        mx = mjx.put_model(m, impl="jax")  # the jax wall time: the batch, not this transfer
+        _, _, both = native_against_jax(cfg, m, mx, run, errors, params)
         row = {
             "table_timeconst": tc,
             "table_solimp": m.geom_solimp[table].tolist(),
             "cells": cells,
-            "native": native_codes.tolist(),
-            "jax": jax_codes.tolist(),
-            "native_peak": [float(x.peak_force) for x in native],
-            "jax_peak": np.asarray(ms.peak_force).tolist(),
-            "agree": float(np.mean(native_codes == jax_codes)),
-            "kappa": a["kappa"],
-            "recall": a["recall"],
-            "jax_wall_s": wall,
+            **both,
         }
         rows.append(row)
         print(
             f"table timeconst {tc:g} solimp {row['table_solimp'][:2]}: agree {row['agree']:.3f} "
-            f"kappa {a['kappa']:.3f} recall {a['recall']} "
-            f"native {np.bincount(native_codes, minlength=5)[1:].tolist()} "
-            f"jax {np.bincount(jax_codes, minlength=5)[1:].tolist()} ({wall:.0f} s)",
+            f"kappa {row['kappa']:.3f} recall {row['recall']} "
+            f"native {np.bincount(row['native'], minlength=5)[1:].tolist()} "
+            f"jax {np.bincount(row['jax'], minlength=5)[1:].tolist()} ({row['jax_wall_s']:.0f} s)",
             flush=True,
         )
         for c, n, j, pn, pj in zip(

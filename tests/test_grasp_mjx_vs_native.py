@@ -61,9 +61,7 @@ def _native_measures(cfg: grasp.GraspConfig, errors: np.ndarray):
     obj = objects.load_object(cfg.object)
     m = scene.build_model(obj, cfg.gripper, cfg.sim)
     p = grasp_native.native_params(cfg, m, obj.T_og)
-    poses = grasp_native.tool_poses(errors, p)
-    d = mujoco.MjData(m)
-    ms = [grasp_native.measure(m, d, *(a[i] for a in poses), p) for i in range(len(errors))]
+    ms = grasp_native.measure_cells(m, mujoco.MjData(m), errors, p)
     return np.array([grasp.classify(x, cfg.task, np) for x in ms], np.uint8), ms
 
 

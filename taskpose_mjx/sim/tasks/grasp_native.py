@@ -169,6 +169,13 @@ def run_cells(
     )
 
 
+def measure_cells(
+    m: mujoco.MjModel, d: mujoco.MjData, errors: np.ndarray, params: RolloutParams
+) -> list[grasp.Measures]:
+    """The measures of each error (n, 6), simulated one after another in `d` (studies, tests)."""
+    return [measure(m, d, *cell, params) for cell in zip(*tool_poses(errors, params), strict=True)]
+
+
 def _start_worker(cfg: GraspConfig, obj: objects.ObjectModel) -> tuple:
     # No JAX in a worker (a test checks): on a GPU host, sixteen workers each opening a CUDA client
     # took the GPU's memory and ran the pool at 20 K env-steps/s on 16 cores.
