@@ -36,6 +36,12 @@ ROOT = Path(__file__).resolve().parents[1]
 CLASSES = (Outcome.FAILURE, Outcome.SUCCESS, Outcome.UNSTABLE)
 
 
+def stored_errors(name: str) -> np.ndarray:
+    """The errors (N, 6) of an object's stored agreement cells (`tests/data/agreement`)."""
+    stored = json.loads((ROOT / "tests" / "data" / "agreement" / f"{name}.json").read_text())
+    return np.asarray(stored["errors"], float)
+
+
 def stored_case(name: str):
     """An object's stored agreement cells and what simulates them.
 
@@ -45,14 +51,13 @@ def stored_case(name: str):
     Returns:
         (errors (N, 6), the object's default grasp config, the loaded object, its native model).
     """
-    stored = json.loads((ROOT / "tests" / "data" / "agreement" / f"{name}.json").read_text())
     cfg = grasp.default_config(name.removesuffix("_real"))
     if name.endswith("_real"):
         mesh = ROOT.parent / "shared" / "ycb" / objects.YCB_IDS[name[:-5]] / "textured.obj"
         cfg = dataclasses.replace(cfg, object=dataclasses.replace(cfg.object, mesh=str(mesh)))
     obj = objects.load_object(cfg.object)
     return (
-        np.asarray(stored["errors"], float),
+        stored_errors(name),
         cfg,
         obj,
         scene.build_model(obj, cfg.gripper, cfg.sim),

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import jax
 import numpy as np
-from jax_agreement import native_against_jax  # this script's folder
+from jax_agreement import native_against_jax, stored_errors  # this script's folder
 from mujoco import mjx
 
 from taskpose_mjx.sim import objects
@@ -35,8 +35,7 @@ def main():
     )
     p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "physics")
     args = p.parse_args()
-    stored = json.loads((ROOT / "tests" / "data" / "agreement" / f"{args.object}.json").read_text())
-    errors = np.asarray(stored["errors"], float)
+    errors = stored_errors(args.object)
     cells = args.cells if args.cells is not None else list(range(len(errors)))
     errors = errors[cells]
     cfg = grasp.default_config(args.object)
