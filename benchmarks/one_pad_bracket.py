@@ -82,13 +82,13 @@ def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "physics")
     args = p.parse_args()
-    no_post = test_grasp.BRACKET[:3] + [test_grasp.box_mm((-20, 20), (-15.5, -5.5), (0, 44))]
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["TASKPOSE_CACHE"] = str(Path(tmp) / "coacd")
         results = {
             "bracket": run(test_grasp.bracket_config(Path(tmp) / "bracket.obj"), errors()),
             "bracket without its post": run(
-                test_grasp.bracket_config(Path(tmp) / "no_post.obj", no_post), errors()[:1]
+                test_grasp.bracket_config(Path(tmp) / "no_post.obj", test_grasp.BRACKET_NO_POST),
+                errors()[:1],
             ),
         }
     lines = [

@@ -461,6 +461,9 @@ BRACKET = [
     box_mm((14, 20), (-15.5, 15.5), (0, 44)),
     box_mm((-20, 20), (-15.5, -5.5), (0, 85)),  # back bar and post
 ]
+# The control: without its post nothing stops the bracket's slide before the right pad, and both
+# pads hold it.
+BRACKET_NO_POST = BRACKET[:3] + [box_mm((-20, 20), (-15.5, -5.5), (0, 44))]
 # The tool 46.5 mm from the bracket's centre along the closing axis (tool y = -object y), its
 # fingertips 4 mm above the table.
 BRACKET_GRASP = objects.GraspPose((0.0, 0.0465, 0.023), (np.pi, 0.0, 0.0))
@@ -511,3 +514,13 @@ def test_a_one_pad_lift_is_a_failure(tmp_path, monkeypatch):
         if body in (m.geom_bodyid[a], m.geom_bodyid[b])
     }
     assert touching == {f"left_bump_{i}" for i in range(4)} | {"palm"}, touching
+
+
+def test_the_bracket_without_its_post_is_held_by_both_pads(tmp_path, monkeypatch):
+    """The one-pad case's control: the same grasp of the bracket without its post slides it into
+    the right pad, both pads hold it and the cell is a success (the simulator tells the two apart)."""
+    monkeypatch.setenv("TASKPOSE_CACHE", str(tmp_path / "coacd"))
+    cfg = bracket_config(tmp_path / "no_post.obj", BRACKET_NO_POST)
+    codes, [(ms, _)] = _through_the_simulator(cfg, np.zeros((1, 6)))
+    assert codes.tolist() == [Outcome.SUCCESS], (codes, ms)
+    assert np.all(ms.touch > 10 * cfg.task.touch_min), ms
