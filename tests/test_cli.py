@@ -333,6 +333,53 @@ def test_a_multirun_goes_on_past_a_refused_job_and_reports_it_at_the_end(tmp_pat
     assert len(stores) == 2 and stores[1].startswith("mug-grasp-")
     mug = acceptance_map.open_acceptance(tmp_path / "maps" / "grasp" / stores[1])
     assert mug.complete == 1.0 and mug.attrs["task"]["lift_height"] == 0.11
+    assert mug.attrs["sim"]["timestep"] == 0.001  # the mug's own (conf/object/mug.yaml)
+
+
+def _job(*overrides: str):
+    """The sweep job of `taskpose-sweep OVERRIDES` (composed by Hydra, nothing simulated)."""
+    from importlib import resources
+
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(
+        config_dir=str(resources.files("taskpose_mjx.conf")), version_base=None
+    ):
+        cfg = compose("config", overrides=[*overrides, "sim=native", "store=x.zarr"])
+    return sweep_job(OmegaConf.to_container(cfg, resolve=True), "grasp")
+
+
+def test_the_mug_sweeps_at_its_own_timestep_a_named_one_wins_and_the_hash_knows(tmp_path):
+    """`object=mug` sweeps at the mug's 1 ms, every other object at 4 ms; `sim.timestep=` wins
+    over the object's. The store's hash covers the step once (as sim.timestep): a 4 ms mug store
+    is refused at 1 ms, naming the step, and the other objects' hashes are what they were."""
+    from taskpose_mjx.sim.objects import PROCEDURAL_OBJECTS
+    from taskpose_mjx.sim.sweep import outcome_config
+
+    def hashed(job):
+        return outcome_config(job.grid, grasp.resolve_config(job.task_config))
+
+    for name in PROCEDURAL_OBJECTS:
+        job = _job(f"object={name}")
+        assert job.task_config.sim.timestep == (0.001 if name == "mug" else 0.004), name
+        assert "timestep" not in hashed(job)["task"]["object"]
+    assert _job("object=mug", "sim.timestep=0.004").task_config.sim.timestep == 0.004
+    assert _job("object=mug", "object.timestep=0.002").task_config.sim.timestep == 0.002
+    both = _job("object=mug", "object.timestep=0.002", "sim.timestep=0.004")
+    assert both.task_config.sim.timestep == 0.004
+    box, box_named = _job("object=cracker_box"), _job("object=cracker_box", "sim.timestep=0.004")
+    assert store_config.config_hash(hashed(box)) == store_config.config_hash(hashed(box_named))
+    # The same physics, the same hash, however the step was chosen.
+    at_4 = hashed(_job("object=mug", "sim.timestep=0.004"))
+    assert at_4 == hashed(_job("object=mug", "object.timestep=null"))
+    at_1 = hashed(_job("object=mug"))
+    assert store_config.config_hash(at_1) != store_config.config_hash(at_4)
+    store = tmp_path / "mug.zarr"
+    acceptance_map.create_or_resume(store, box.grid, at_4, {})
+    with pytest.raises(acceptance_map.AcceptanceMapError, match=r"sim\.timestep: 0\.004 -> 0\.001"):
+        acceptance_map.check_resumable(store, at_1)
+    assert acceptance_map.check_resumable(store, at_4)
 
 
 def test_default_store_names_never_collide_across_grids_or_objects(tmp_path):

@@ -180,6 +180,33 @@ def _measures(**kw) -> Measures:
     return Measures(**{**base, **kw})
 
 
+def test_the_mug_steps_at_1_ms_and_every_other_object_at_4_ms():
+    """The mug's own timestep (conf/object/mug.yaml; docs/physics.md, the timestep study) in the
+    Python defaults and from the yaml files; a named `sim.timestep` wins; the steps of a cell
+    follow from the phase durations and the step, never a fixed count."""
+    for name in OBJECTS:
+        want = 0.001 if name == "mug" else scene.DEFAULT_TIMESTEP
+        yaml_cfg = grasp.config_from_dict(
+            {"object": _yaml("object", name), "sim": _yaml("sim", "auto")}
+        )
+        assert grasp.default_config(name).sim.timestep == yaml_cfg.sim.timestep == want, name
+    mug = grasp.default_config("mug")
+    # The experiments' way: their own sim (its timestep None) replaces the task's.
+    assert dataclasses.replace(mug, sim=scene.SimConfig(backend="native")).sim.timestep == 0.001
+    for sim, want in (({"timestep": 0.004}, 0.004), ({"timestep": None}, 0.001), ({}, 0.001)):
+        named = grasp.config_from_dict({"object": _yaml("object", "mug"), "sim": sim})
+        assert named.sim.timestep == want, sim
+    task = mug.task
+    phases = (task.approach_time, task.close_time, task.lift_time, task.hold_time)
+    assert grasp.schedule(task, mug.gripper, 0.001).steps == sum(round(t / 0.001) for t in phases)
+    longer = dataclasses.replace(task, hold_time=2.0)
+    assert grasp.schedule(longer, mug.gripper, 0.001).steps == 2950 + 1000
+    obj = objects.load_object(mug.object)
+    m = scene.build_model(obj, mug.gripper, mug.sim)
+    assert m.opt.timestep == 0.001
+    assert len(grasp_native.native_params(mug, m, obj.T_og).back) == 2950
+
+
 @pytest.mark.parametrize(
     "kw,code",
     [

@@ -18,7 +18,7 @@ import sys
 from taskpose_mjx.sim.render import render_rollout
 from taskpose_mjx.sim.tasks import grasp
 frames = render_rollout(grasp.default_config("mug"), [0, 0, 0, 0, 0, 0], sys.argv[1],
-                        width=160, height=120, every=100)
+                        width=160, height=120, every=400)
 print(len(frames))
 """
 
@@ -34,8 +34,9 @@ def test_render_rollout_writes_frames_of_the_scene(tmp_path):
     )
     assert out.returncode == 0, out.stderr[-2000:]
     frames = sorted(tmp_path.glob("frame_*.png"))
-    # 738 steps (docs/physics.md): every 100th and the last.
-    assert [f.name for f in frames] == [f"frame_{k:04d}.png" for k in (*range(0, 738, 100), 737)]
+    # 2,950 steps at the mug's 1 ms (docs/physics.md): every 400th and the last.
+    want = [f"frame_{k:04d}.png" for k in (*range(0, 2950, 400), 2949)]
+    assert [f.name for f in frames] == want
     assert "outcome 2 (success)" in (tmp_path / "outcome.txt").read_text()
     first, last = (matplotlib.image.imread(f)[..., :3] for f in (frames[0], frames[-1]))
     assert first.shape == (120, 160, 3)

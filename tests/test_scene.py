@@ -13,12 +13,13 @@ from taskpose_mjx.sim.scenes.grasp import GripperConfig, SimConfig
 
 OBJECTS = ("cracker_box", "mustard_bottle", "bleach_cleanser", "bowl", "mug")
 GRIPPER = grippers.gripper("2f85")
+SIM = SimConfig(timestep=scene.DEFAULT_TIMESTEP)  # a scene needs a step; a task config names one
 
 
 @pytest.fixture(scope="module")
 def box_model():
     obj = objects.load_object(objects.default_config("cracker_box"))
-    return obj, scene.build_model(obj, GripperConfig(), SimConfig())
+    return obj, scene.build_model(obj, GripperConfig(), SIM)
 
 
 def _geom_box(m, name):
@@ -93,7 +94,7 @@ def test_only_table_object_gripper_pairs_collide(box_model):
 def test_object_mass_and_rest(name):
     cfg = objects.default_config(name)
     obj = objects.load_object(cfg)
-    m = scene.build_model(obj, GripperConfig(), SimConfig())
+    m = scene.build_model(obj, GripperConfig(), SIM)
     body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, scene.OBJECT_BODY)
     assert m.body_subtreemass[body] == pytest.approx(cfg.mass)
     assert m.ngeom - 15 == len(obj.hulls)  # table, 14 gripper geoms, one geom per hull
@@ -160,6 +161,15 @@ def test_gripper_corners_match_mujoco_penetration(box_model):
 def test_bad_sim_values_raise(field, value):
     with pytest.raises(ValueError, match=field):
         SimConfig(**{field: value})
+
+
+def test_a_scene_without_a_timestep_is_refused(box_model):
+    """SimConfig's timestep None means the object's, which only a task config can take."""
+    obj, _ = box_model
+    with pytest.raises(ValueError, match="sim.timestep is None"):
+        scene.build_model(obj, GripperConfig(), SimConfig())
+    with pytest.raises(ValueError, match="twice sim.timestep"):
+        SimConfig(timestep=0.006)  # contact_timeconst 10 ms < 2 steps
 
 
 @pytest.mark.parametrize(

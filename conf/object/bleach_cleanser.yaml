@@ -14,6 +14,7 @@ friction: 0.5
 grasp:
   pos: [0.010, 0.0, 0.2126]
   euler: [3.141592653589793, 0.0, 0.0]
+timestep: null  # the default 4 ms (sim.timestep; the mug has its own)
 mesh: null
 scale: 1.0
 euler: [0.0, 0.0, 0.0]

@@ -19,6 +19,7 @@ friction: 0.5
 grasp:
   pos: [0.071, 0.0, 0.043]
   euler: [-2.6179938779914944, 0.0, 1.5707963267948966]
+timestep: null  # the default 4 ms (sim.timestep; the mug has its own)
 mesh: null
 scale: 1.0
 euler: [0.0, 0.0, 0.0]

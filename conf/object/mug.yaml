@@ -11,12 +11,17 @@
 # held mug crept 1.7 mm over the hold; here they lie on the straight wall below it (creep 0.2 mm;
 # `benchmarks/physics.py creep`, docs/physics.md).
 # Real mesh: identity euler is upright with the handle on +x, as here.
+# Timestep 1 ms (the other objects 4 ms): at 4 ms, halving the step changed 4.0 % of the stand-in's
+# near-grasp cells and 2.5 % of the real mug's, past the protocol's 1 %; at 1 ms 1.0 and 0.5 %
+# (pads landing on the 2 mm rim; docs/physics.md, the timestep study). 2,950 steps a cell, 4x the
+# CPU. `sim.timestep=` on the command line wins over it.
 name: mug
 mass: 0.118
 friction: 0.5
 grasp:
   pos: [-0.0533, 0.0, 0.060]
   euler: [3.141592653589793, 0.0, 1.5707963267948966]
+timestep: 0.001
 mesh: null
 scale: 1.0
 euler: [0.0, 0.0, 0.0]

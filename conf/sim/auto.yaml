@@ -7,7 +7,7 @@ backend: auto
 impl: auto
 batch_size: 0  # 0: 32 cells per worker
 workers: 0
-timestep: 0.004
+timestep: null  # the object's own (object.timestep; the mug 1 ms), else 4 ms; a number wins
 iterations: 20     # Newton (docs/physics.md: the solver study)
 ls_iterations: 40  # 20 let a pad push through the mug's wall (docs/physics.md)
 tolerance: 1.0e-8  # the solver's early exit (MuJoCo's default); 0 runs every iteration

@@ -254,6 +254,19 @@ def _strip_execution(value: Any) -> Any:
     return value
 
 
+def _without_folded(value: Any, d: Any) -> Any:
+    """`d` (`dataclasses.asdict(value)`) without the fields marked `metadata={"outcome": False}`:
+    settings that the config carries in another field, which the hash covers instead (an object's
+    own timestep, taken as `sim.timestep`)."""
+    if not (dataclasses.is_dataclass(value) and isinstance(d, dict)):
+        return d
+    return {
+        f.name: _without_folded(getattr(value, f.name), d[f.name])
+        for f in dataclasses.fields(value)
+        if f.metadata.get("outcome", True)
+    }
+
+
 def outcome_config(
     grid: ErrorGrid,
     task_config: Any,
@@ -273,11 +286,10 @@ def outcome_config(
       A JSON-safe dict `{"grid": ..., "task": ...}` (plus `"randomize"` and `"subcell"` when
       active).
     """
-    task = (
-        dataclasses.asdict(task_config)
-        if dataclasses.is_dataclass(task_config)
-        else dict(task_config)
-    )
+    if dataclasses.is_dataclass(task_config):
+        task = _without_folded(task_config, dataclasses.asdict(task_config))
+    else:
+        task = dict(task_config)
     out = {"grid": grid.to_attrs(), "task": _strip_execution(task)}
     if randomize is not None and randomize.active:
         out["randomize"] = dataclasses.asdict(randomize)

@@ -154,6 +154,11 @@ class ObjectConfig:
         euler: Rotation (extrinsic 'xyz', radians) applied first, to stand a real mesh upright.
         coacd: Decomposition parameters (real meshes) and the per-hull vertex cap (all objects).
         symmetry: The yaw twins a base planner may choose among (`SymmetryConfig`).
+        timestep: The object's own physics step (s) for the grasp, where the default 4 ms is too
+            coarse for it (the mug: 1 ms, docs/physics.md's timestep study); None: the default.
+            The grasp config takes it as `sim.timestep` unless that is named
+            (`grasp.GraspConfig`), so a store's hash covers it there, once, and leaves it out
+            here (`outcome: False`): the same physics gives the same hash however it was chosen.
     """
 
     name: str
@@ -165,10 +170,15 @@ class ObjectConfig:
     euler: tuple[float, float, float] = (0.0, 0.0, 0.0)
     coacd: CoacdConfig = field(default_factory=CoacdConfig)
     symmetry: SymmetryConfig = field(default_factory=SymmetryConfig)
+    timestep: float | None = field(default=None, metadata={"outcome": False})
 
     def __post_init__(self):
         for f in ("mass", "friction", "scale"):
             object.__setattr__(self, f, _number(getattr(self, f), f))
+        if self.timestep is not None:
+            object.__setattr__(self, "timestep", _number(self.timestep, "timestep"))
+            if not self.timestep > 0:
+                raise ValueError(f"object timestep must be positive, got {self.timestep}")
         if not isinstance(self.grasp, GraspPose):
             raise ValueError(f"object grasp must be a GraspPose, got {self.grasp!r}")
         if not isinstance(self.coacd, CoacdConfig):

@@ -30,6 +30,9 @@ _INTEGRATORS = {
 }
 _BACKENDS = ("auto", "mjx", "native")
 _IMPLS = ("auto", "jax", "warp")
+# The physics step of every object that names none of its own (`ObjectConfig.timestep`): halving
+# it changes at most 1 % of near-grasp cells on the boxes, bottles and bowls (docs/physics.md).
+DEFAULT_TIMESTEP = 0.004
 
 
 class SceneObject(Protocol):
@@ -131,7 +134,9 @@ class SimConfig:
         batch_size: errors per device call (MJX) or per pool dispatch (native); 0 lets the
             simulator choose (from the GPU's free memory, or the pool size).
         workers: native process pool size; 0 means one per CPU core.
-        timestep: physics step (s).
+        timestep: physics step (s); None takes the object's own (`object.timestep`, 1 ms for
+            the mug), else `DEFAULT_TIMESTEP`, when the task's config is made
+            (`grasp.GraspConfig`). A number here wins over the object's.
         iterations: constraint solver iterations.
         ls_iterations: line-search iterations; with elliptic cones, 8 let native Newton steps
             diverge where the arm pushes on an object; at 20 a pad pushed through the mug's 2 mm
@@ -162,7 +167,7 @@ class SimConfig:
     impl: str = "auto"
     batch_size: int = 0
     workers: int = 0
-    timestep: float = 0.004
+    timestep: float | None = None
     iterations: int = 20
     ls_iterations: int = 40
     tolerance: float = 1e-8
@@ -190,7 +195,7 @@ class SimConfig:
                 raise ValueError(
                     f"sim.{field} must be one of {allowed}, got {getattr(self, field)!r}"
                 )
-        for field in ("timestep", "table_friction", "contact_timeconst", "impratio"):
+        for field in ("table_friction", "contact_timeconst", "impratio"):
             if not getattr(self, field) > 0:
                 raise ValueError(f"sim.{field} must be positive, got {getattr(self, field)}")
         if not self.tolerance >= 0:
@@ -206,6 +211,10 @@ class SimConfig:
         for field in ("contact_dmin", "contact_dmax"):
             if not 0.0 < getattr(self, field) < 1.0:
                 raise ValueError(f"sim.{field} must lie in (0, 1), got {getattr(self, field)}")
+        if self.timestep is None:
+            return  # the object's, checked once the task's config has taken it
+        if not self.timestep > 0:
+            raise ValueError(f"sim.timestep must be positive, got {self.timestep}")
         if self.contact_timeconst < 2 * self.timestep:
             # MuJoCo silently raises a solref time constant below two steps to two steps.
             raise ValueError("sim.contact_timeconst must be at least twice sim.timestep")
@@ -235,15 +244,23 @@ def build_spec(
         obj: the object; its convex hulls become its collision geoms (one mesh geom each), with the
             mass shared out by hull volume.
         gripper: which gripper, its grip servo, pad friction and wrist servos.
-        sim: physics options.
+        sim: physics options, with a timestep.
         visual: also add the object's visual mesh, a light and a floor texture (for rendering).
 
     Returns:
         The spec; `spec.compile()` gives the model.
+
+    Raises:
+        ValueError: if `sim.timestep` is None (the object's step is taken by the task's config).
     """
     facts = grippers.gripper(gripper.name)
     spec = mujoco.MjSpec.from_string(facts.xml())
     spec.modelname = f"grasp_{obj.name}"
+    if sim.timestep is None:
+        raise ValueError(
+            "sim.timestep is None: build the scene from a task config (grasp.GraspConfig), which "
+            "takes the object's timestep, or name one"
+        )
     opt = spec.option
     opt.timestep = sim.timestep
     opt.iterations = sim.iterations

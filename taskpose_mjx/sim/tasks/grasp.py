@@ -27,6 +27,7 @@ from taskpose_mjx.config import check_task_sections, from_dict
 from taskpose_mjx.outcomes import Outcome
 from taskpose_mjx.sim import backends, grippers, objects, tasks
 from taskpose_mjx.sim.scenes.grasp import (
+    DEFAULT_TIMESTEP,
     GripperConfig,
     SceneIndex,
     SimConfig,
@@ -101,12 +102,23 @@ class TaskConfig:
 
 @dataclass(frozen=True)
 class GraspConfig:
-    """Everything one grasp acceptance map depends on (and how to compute it)."""
+    """Everything one grasp acceptance map depends on (and how to compute it).
+
+    Made with `sim.timestep` None, the config takes the object's own step (`object.timestep`),
+    else `DEFAULT_TIMESTEP`; a timestep named in `sim` wins over the object's. The step is fixed
+    when the config is made: `dataclasses.replace(cfg, object=...)` keeps it, while replacing
+    `sim` by one whose timestep is None takes the object's again.
+    """
 
     task: TaskConfig
     object: objects.ObjectConfig
     gripper: GripperConfig
     sim: SimConfig
+
+    def __post_init__(self):
+        if self.sim.timestep is None:
+            dt = self.object.timestep if self.object.timestep is not None else DEFAULT_TIMESTEP
+            object.__setattr__(self, "sim", dataclasses.replace(self.sim, timestep=dt))
 
 
 @dataclass(frozen=True)
