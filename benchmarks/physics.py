@@ -8,6 +8,7 @@ Subcommands (each writes its raw results as JSON under --out and prints a markdo
     python benchmarks/physics.py timestep     # outcomes at the timestep and at half of it
     python benchmarks/physics.py timestep --timestep 0.002 --objects mug   # from 2 ms against 1 ms
     python benchmarks/physics.py select       # stratified agreement cells -> tests/data/agreement
+    python benchmarks/physics.py recode --objects mug   # their native codes again, on today's physics
     python benchmarks/physics.py rim          # a rim grasp (bowl, mug): tilt, radius, height
 
 Objects are the five procedural stand-ins and, with --mesh-dir (default ../shared/ycb when it
@@ -395,6 +396,39 @@ def cmd_select(args, pool):
     write(args.out, "select", {}, "\n".join(lines))
 
 
+def cmd_recode(args, pool):
+    """The stored agreement cells of `--objects` simulated natively again on today's defaults
+    (after a physics change that concerns them alone, such as the mug's own timestep): the cells
+    stay, their stored native codes are rewritten, and the table says how many changed and
+    whether each class still holds the tests' 20 cells (`recode.md`; the mug's run is kept as
+    `recode_mug.*`)."""
+    cfgs = object_configs(args.mesh_dir, args.which)
+    dest = ROOT / "tests" / "data" / "agreement"
+    lines = [
+        "| object | timestep | cells | changed | failure | success | unstable | invalid |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    payload = {}
+    for label in args.objects or cfgs:
+        cfg = cfgs[label]
+        path = dest / f"{label.replace(' (real)', '_real')}.json"
+        data = json.loads(path.read_text())
+        rows = measure_all(cfg, np.asarray(data["errors"], float), pool)
+        codes = [r["code"] for r in rows]
+        changed = sum(a != b for a, b in zip(data["native"], codes, strict=True))
+        payload[label] = {"timestep": cfg.sim.timestep, "before": data["native"], "after": codes}
+        data["native"] = codes
+        data["source"] += f"; codes recomputed at timestep {cfg.sim.timestep:g} (physics.py recode)"
+        path.write_text(json.dumps(data))
+        cnt = [codes.count(c) for c in (1, 2, 3, 4)]
+        lines.append(
+            f"| {label} | {cfg.sim.timestep:g} | {len(codes)} | {changed} | "
+            + " | ".join(map(str, cnt))
+            + " |"
+        )
+    write(args.out, "recode", payload, "\n".join(lines))
+
+
 def neighbour_errors() -> np.ndarray:
     """Zero error and its ten neighbours: +-5 mm along tx, ty, tz and +-5 degrees about rx, ry."""
     errors = np.zeros((11, 6))
@@ -447,7 +481,9 @@ def cmd_rim(args, pool):
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("command", choices=["creep", "scan", "thresholds", "timestep", "select", "rim"])
+    p.add_argument(
+        "command", choices=["creep", "scan", "thresholds", "timestep", "select", "recode", "rim"]
+    )
     default_mesh = ROOT.parent / "shared" / "ycb"
     p.add_argument("--mesh-dir", type=Path, default=default_mesh if default_mesh.exists() else None)
     p.add_argument("--which", choices=["both", "standin", "real"], default="both")
@@ -463,7 +499,7 @@ def main():
     p.add_argument("--wide", action="store_true", help="scan: the wide grid, to top classes up")
     p.add_argument("--topup", action="store_true", help="scan: more near cells, to top up")
     p.add_argument(
-        "--objects", nargs="+", default=None, help="scan, select, timestep: only these labels"
+        "--objects", nargs="+", default=None, help="scan, select, timestep, recode: these labels"
     )
     p.add_argument("--cones", nargs="+", default=["pyramidal", "elliptic"])
     p.add_argument("--impratios", type=float, nargs="+", default=[1, 3, 10, 30, 100])
