@@ -1,7 +1,8 @@
 """Redraws `docs/acceptance_slices.png`: notebook 01's mug map (native MuJoCo, its tiny grid).
 
 The grid and the plot are the notebook's: tx, ty +-1 cm at 1 cm, tz 0, rx, ry +-15 degrees and rz
-periodic, at 15 degrees (648 cells, about a minute on two cores).
+periodic, at 15 degrees (1,944 cells, about a minute on two cores), swept at 4 ms as the notebook
+does (a named `sim.timestep`, which wins over the mug's own 1 ms).
 
     python benchmarks/acceptance_slices.py --store /tmp/mug.zarr
 """
@@ -29,9 +30,9 @@ def main():
         t_limits=(0.01, 0.01, 0.0), t_step=0.01, r_limits=(step, step, math.pi), r_step=step
     )
     cfg = grasp.default_config("mug")
-    cfg = dataclasses.replace(
-        cfg, sim=dataclasses.replace(cfg.sim, backend="native", batch_size=256)
-    )
+    # The notebook's 4 ms, named (the mug's own step is 1 ms; docs/physics.md).
+    sim = dataclasses.replace(cfg.sim, backend="native", batch_size=256, timestep=0.004)
+    cfg = dataclasses.replace(cfg, sim=sim)
     summary = run_sweep(str(args.store), grid, grasp.make_simulator(cfg), progress=False)
     print(summary)
     amap = open_acceptance(str(args.store))
