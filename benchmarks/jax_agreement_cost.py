@@ -11,6 +11,7 @@ sweep's `VmapSimulator` splits it. Writes JSON to --out.
     python benchmarks/jax_agreement_cost.py --objects cracker_box mustard_bottle
     python benchmarks/jax_agreement_cost.py --objects cracker_box --host-devices 2
     python benchmarks/jax_agreement_cost.py --objects cracker_box_real   # the YCB mesh
+    python benchmarks/jax_agreement_cost.py --objects mustard_bottle --per-class 8   # fewer cells
 
 An object `<name>_real` is the real YCB mesh of `<name>` (../shared/ycb, hulls from
 tests/data/coacd) with its stored set `tests/data/agreement/<name>_real.json`.
@@ -131,6 +132,7 @@ def main():
         )
     args.out.mkdir(parents=True, exist_ok=True)
     tag = "_".join(args.objects) + (f"_{args.host_devices}dev" if args.host_devices > 1 else "")
+    tag += f"_{args.per_class}per_class" if args.per_class != 20 else ""
     (args.out / f"jax_agreement_cost_{tag}.json").write_text(json.dumps(rows, indent=1))
 
 
