@@ -96,15 +96,10 @@ def default_config() -> ExperimentConfig:
 
 # Keys of conf/experiment/grasp.yaml that the perception experiment shares with the synthetic
 # one; its own are under `perception`.
-PERCEPTION_SHARED_KEYS = (
-    "objects",
-    "occlusions",
-    "grid",
-    "sim",
-    "maps_dir",
-    "results_dir",
-    "progress",
-)
+PERCEPTION_SHARED_KEYS = ("objects", "occlusions", "sim", "progress")
+# The synthetic mode's keys that the perception mode has under `perception` with other defaults
+# (the reduced grid, its own maps and results folders): set at the top level, they are refused.
+PERCEPTION_OWN_KEYS = ("grid", "maps_dir", "results_dir")
 MODES = ("perception", "synthetic")
 
 
@@ -117,13 +112,16 @@ def config_from_dict(d: Mapping[str, Any]) -> ExperimentConfig:
         `[level, trials]` pairs. Missing fields take their defaults. With `mode: perception`
         (conf/experiment/grasp.yaml's default) the result is the perception experiment's config
         (`grasp_perception.ExperimentConfig`): the shared keys (`PERCEPTION_SHARED_KEYS`) and
-        those under `perception`; `mode: synthetic` or no `mode` gives the synthetic one.
+        those under `perception` (its own `grid`, `maps_dir` and `results_dir` among them);
+        `mode: synthetic` or no `mode` gives the synthetic one.
 
     Returns:
       The frozen config.
 
     Raises:
-      ValueError: on an unknown key (named in the message) or a bad value.
+      ValueError: on an unknown key (named in the message) or a bad value; in the perception
+        mode also on a top-level `grid`, `maps_dir` or `results_dir` other than the synthetic
+        mode's default (the perception mode reads its own, under `perception`).
     """
     d = dict(d)
     mode = d.pop("mode", "synthetic")
@@ -133,6 +131,16 @@ def config_from_dict(d: Mapping[str, Any]) -> ExperimentConfig:
     if mode == "perception":
         from taskpose_mjx.evaluation.experiments import grasp_perception
 
+        synthetic = from_dict(
+            ExperimentConfig, {k: d[k] for k in PERCEPTION_OWN_KEYS if k in d}, "experiment"
+        )
+        default = default_config()
+        moved = [k for k in PERCEPTION_OWN_KEYS if getattr(synthetic, k) != getattr(default, k)]
+        if moved:
+            raise ValueError(
+                f"mode=perception reads {', '.join('perception.' + k for k in moved)}, not "
+                f"{', '.join(moved)} (the synthetic mode's)"
+            )
         shared = {k: d[k] for k in PERCEPTION_SHARED_KEYS if k in d}
         return grasp_perception.config_from_dict({**shared, **perception})
     return from_dict(ExperimentConfig, d, "experiment")

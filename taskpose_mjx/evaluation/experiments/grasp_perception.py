@@ -30,7 +30,9 @@ exact McNemar and a paired bootstrap), `table_grasp.md` and the figures.
 
 import csv
 import dataclasses
+import json
 import math
+import resource
 import time
 import zlib
 from collections.abc import Mapping, Sequence
@@ -59,6 +61,12 @@ from taskpose_mjx.sim.tasks import grasp
 PAPER = {"Ours": (91, 19, 6), "GU": (75, 21, 16), "VC": (72, 24, 28), "BE": (58, 14, 42)}
 BASE_METHODS = ("Ours", "GU", "VC", "BE")
 _R10 = math.radians(10.0)
+_R20 = math.radians(20.0)
+# The maps' grids. The default is the reduced one (4,050 cells per object: tz fixed, 20° rotation
+# steps), so that the default run's whole CPU time, maps included, stays well under an hour on two
+# cores; the CPU grid (24,300 cells, the synthetic mode's default) costs six times as much per map.
+REDUCED_GRID = ErrorGrid((0.02, 0.02, 0.0), 0.01, (_R20, _R20, math.pi), _R20)
+CPU_GRID = ErrorGrid((0.02, 0.02, 0.01), 0.01, (_R10, _R10, math.pi), _R10)
 TABLE_COLUMNS = (
     "method",
     "thresholds",
@@ -121,14 +129,15 @@ class WorldConfig:
       ycb_dir: a folder holding the YCB meshes as `<id>/textured.obj` (`objects.YCB_IDS`), rendered
         and executed in place of the stand-ins; None keeps the stand-ins (the map's own objects).
       coacd_cache: the CoACD cache of the real meshes' collision hulls (default cache when None).
-      draws: physics draws (friction, mass, grip force); draw 0 is the nominal physics.
+      draws: physics draws (friction, mass, grip force); draw 0 is the nominal physics. Each
+        draw of an object starts its own simulator (a native pool), so fewer draws cost less.
       spread: each drawn parameter is the nominal one times `U(1 - spread, 1 + spread)`.
       seed: seed of the draws.
     """
 
     ycb_dir: str | None = None
     coacd_cache: str | None = None
-    draws: int = 8
+    draws: int = 4
     spread: float = 0.2
     seed: int = 0
 
@@ -146,7 +155,8 @@ class ExperimentConfig:
     Attributes:
       objects: the objects.
       occlusions: `(level, trials)` per object and seed: the paper's 4 at 0, 8 at 0.3, 8 at 0.5.
-      seeds: the seeds of the table (each a run of every trial of the plan).
+      seeds: the seeds of the table (each a run of every trial of the plan). One by default (the
+        reduced run); RESULTS.md's full run has five.
       tuning_seeds: the seeds the tuned thresholds are chosen on (never in the table).
       perception: the perception loop (scene, sensor, tracker).
       thresholds: the paper's thresholds.
@@ -155,7 +165,7 @@ class ExperimentConfig:
       count_unstable: whether the map counts unstable successes as accepted.
       tune_max_failure_rate: the tuned threshold of a method gives the most successes on the
         tuning seeds with at most this many failures per trial.
-      grid: the maps' error grid (the CPU grid of the synthetic experiment by default).
+      grid: the maps' error grid (`REDUCED_GRID` by default; the full run may use `CPU_GRID`).
       sim: how grasps are simulated (sweeps and executions).
       world: where the grasps are executed.
       maps_dir: maps are cached at `maps_dir/<object>.zarr`.
@@ -166,7 +176,7 @@ class ExperimentConfig:
 
     objects: tuple[str, ...] = objects.PROCEDURAL_OBJECTS
     occlusions: tuple[tuple[float, int], ...] = ((0.0, 4), (0.3, 8), (0.5, 8))
-    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
+    seeds: tuple[int, ...] = (0,)
     tuning_seeds: tuple[int, ...] = (100,)
     perception: PerceptionConfig = PerceptionConfig()
     thresholds: Thresholds = Thresholds()
@@ -179,12 +189,12 @@ class ExperimentConfig:
     ours_p_thres: float = 0.0
     count_unstable: bool = True
     tune_max_failure_rate: float = 0.05
-    grid: ErrorGrid = ErrorGrid((0.02, 0.02, 0.01), 0.01, (_R10, _R10, math.pi), _R10)
+    grid: ErrorGrid = REDUCED_GRID
     sim: SimConfig = SimConfig(backend="native", batch_size=512)
     world: WorldConfig = WorldConfig()
-    maps_dir: str = "maps/grasp_cpu"
+    maps_dir: str = "maps/grasp_reduced"
     sdf_cache: str | None = None
-    results_dir: str = "results"
+    results_dir: str = "results/reduced"
     progress: bool = True
 
     def __post_init__(self):
@@ -209,7 +219,8 @@ class ExperimentConfig:
 
 
 def default_config() -> ExperimentConfig:
-    """The experiment of the seed paper on the perception loop: 5 objects x 20 trials x 5 seeds."""
+    """The reduced run of the seed paper's experiment on the perception loop: 5 objects x 20
+    trials, one table seed and one tuning seed (200 trials), the reduced grid, 4 physics draws."""
     return ExperimentConfig()
 
 
@@ -301,6 +312,10 @@ class Results:
       timings: seconds per stage.
       sweeps: each object's sweep summary line.
       complete: False when a deadline stopped the run before every trial was done.
+      cpu_s: CPU seconds (this process and the pools' workers) of each object's sweep
+        (`sweep/<object>`) and trials (`trials/<object>`: tracking, scores, executions), and of
+        the whole run before its outputs are written (`run`).
+      tracked: per object, the trials tracked by this run (not read from the journal).
     """
 
     config: ExperimentConfig
@@ -311,6 +326,8 @@ class Results:
     timings: dict[str, float]
     sweeps: dict[str, str]
     complete: bool = True
+    cpu_s: dict[str, float] = dataclasses.field(default_factory=dict)
+    tracked: dict[str, int] = dataclasses.field(default_factory=dict)
 
     def row(self, method: str, thresholds: str = "paper", object_name: str = "all") -> Row:
         """The row of a method (and threshold set and object)."""
@@ -562,6 +579,13 @@ def _track(
     return out
 
 
+def cpu_seconds() -> float:
+    """User and system CPU seconds of this process (every thread) and of its waited-for children:
+    a simulator's pool workers count once it is closed."""
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + children.ru_utime + children.ru_stime
+
+
 def run(config: ExperimentConfig, deadline: float | None = None) -> Results:
     """Runs the experiment (module docstring) and writes its outputs to `config.results_dir`.
 
@@ -583,7 +607,10 @@ def run(config: ExperimentConfig, deadline: float | None = None) -> Results:
     from tqdm.auto import tqdm
 
     start = time.perf_counter()
+    cpu0 = cpu_seconds()
     timings: dict[str, float] = {}
+    cpu: dict[str, float] = {}
+    tracked: dict[str, int] = {}
     sweeps: dict[str, str] = {}
     records: list[ViewRecord] = []
     seeds = (*config.tuning_seeds, *config.seeds)
@@ -602,7 +629,7 @@ def run(config: ExperimentConfig, deadline: float | None = None) -> Results:
     )
     try:
         for name in config.objects:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), cpu_seconds()
             cfg = dataclasses.replace(grasp.default_config(name), sim=config.sim)
             simulator = grasp.make_simulator(cfg)
             try:
@@ -617,6 +644,9 @@ def run(config: ExperimentConfig, deadline: float | None = None) -> Results:
             # (other physics) makes the journal's records of this object stale.
             map_hash = amap.attrs["config_hash"]
             timings[f"sweep/{name}"] = time.perf_counter() - t0
+            c1 = cpu_seconds()
+            cpu[f"sweep/{name}"] = c1 - c0
+            tracked[name] = 0
             world_cfg = world_object(config, name)
             perception = None
             world = _World(config, name)
@@ -644,6 +674,7 @@ def run(config: ExperimentConfig, deadline: float | None = None) -> Results:
                             views = _track(
                                 config, perception, acceptance, name, seed, k, level, timings
                             )
+                            tracked[name] += 1
                             if book is not None:
                                 book.add(key, views)
                         chunk.append((k, views))
@@ -689,12 +720,23 @@ def run(config: ExperimentConfig, deadline: float | None = None) -> Results:
                 world.close()
                 if perception is not None:
                     perception.close()
+                cpu[f"trials/{name}"] = cpu_seconds() - c1
     finally:
         bar.close()
     thresholds, rows, comparisons = summarise(config, records)
     timings["total"] = time.perf_counter() - start
+    cpu["run"] = cpu_seconds() - cpu0
     results = Results(
-        config, tuple(records), thresholds, rows, comparisons, timings, sweeps, not stopped
+        config,
+        tuple(records),
+        thresholds,
+        rows,
+        comparisons,
+        timings,
+        sweeps,
+        not stopped,
+        cpu,
+        tracked,
     )
     if config.results_dir:
         write_results(results, config.results_dir)
@@ -713,7 +755,9 @@ def _exact(x: float) -> str:
 
 def write_results(results: Results, out_dir: str | Path) -> None:
     """Writes `table_grasp.csv`, `trials_grasp.csv`, `comparisons_grasp.csv`, `table_grasp.md`,
-    `table_grasp.png`, `thresholds_grasp.png` and `scores_grasp.png`.
+    `table_grasp.png`, `thresholds_grasp.png`, `scores_grasp.png` and `timings_grasp.json` (the
+    run's wall seconds per stage and object, CPU seconds per object's sweep and trials, trials
+    tracked per object).
 
     Args:
       results: the experiment's results.
@@ -776,6 +820,8 @@ def write_results(results: Results, out_dir: str | Path) -> None:
     plotting.plot_perception_counts(results, PAPER).savefig(out / "table_grasp.png", dpi=110)
     plotting.plot_threshold_curves(results).savefig(out / "thresholds_grasp.png", dpi=110)
     plotting.plot_scores_against_outcomes(results).savefig(out / "scores_grasp.png", dpi=110)
+    timings = {"wall_s": results.timings, "cpu_s": results.cpu_s, "tracked": results.tracked}
+    (out / "timings_grasp.json").write_text(json.dumps(timings, indent=1) + "\n")
 
 
 def disagreement(views: Sequence[ViewRecord]) -> dict[str, int]:
