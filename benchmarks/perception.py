@@ -20,7 +20,6 @@ there. The run's journal (`RESULTS/grasp_perception.journal.jsonl`) lets a cut-o
 import argparse
 import dataclasses
 import json
-import math
 import os
 import platform
 import resource
@@ -33,10 +32,9 @@ from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.evaluation.experiments import grasp_perception as ex
 from taskpose_mjx.sim.scenes.grasp import SimConfig
 
-_R20 = math.radians(20)
 GRIDS = {
-    "cpu": None,
-    "reduced": ErrorGrid((0.02, 0.02, 0.0), 0.01, (_R20, _R20, math.pi), _R20),
+    "cpu": ex.CPU_GRID,
+    "reduced": ex.REDUCED_GRID,
     "tiny": ErrorGrid((0.01, 0.0, 0.0), 0.01, (0.0, 0.0, 0.0), 0.1),
 }
 
@@ -57,7 +55,12 @@ def main() -> None:
         help="the tracker models' SDF cache; a filled one spares a host without point-cloud-utils",
     )
     parser.add_argument("--maps", default="maps/grasp_cpu")
-    parser.add_argument("--draws", type=int, default=None, help="world physics draws")
+    parser.add_argument(
+        "--draws",
+        type=int,
+        default=None,
+        help="world physics draws (default: 8 with --gpu, else the experiment's default, 4)",
+    )
     parser.add_argument(
         "--minutes",
         type=float,
@@ -73,8 +76,9 @@ def main() -> None:
         "--grid",
         choices=tuple(GRIDS),
         default="cpu",
-        help="the maps' grid: cpu (the experiment's default, 24,300 cells), reduced (4,050: tz "
-        "fixed, 20 deg rotation steps) or tiny (3 cells: times the trials, not the sweeps)",
+        help="the maps' grid: cpu (the synthetic mode's default, 24,300 cells), reduced (4,050: "
+        "tz fixed, 20 deg rotation steps; taskpose-evaluate's default) or tiny (3 cells: times "
+        "the trials, not the sweeps)",
     )
     parser.add_argument("--gpu", action="store_true", help="MJX physics, tracker at GPU size")
     parser.add_argument(
@@ -119,11 +123,11 @@ def main() -> None:
             base.world,
             ycb_dir=args.ycb,
             coacd_cache=args.coacd_cache,
-            draws=args.draws or base.world.draws,
+            draws=args.draws or (8 if args.gpu else base.world.draws),
         ),
         maps_dir=args.maps,
         sdf_cache=args.sdf_cache,
-        grid=GRIDS[args.grid] or base.grid,
+        grid=GRIDS[args.grid],
         results_dir=results_dir,
     )
     if args.prefill_sdf:

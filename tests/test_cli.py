@@ -2,6 +2,7 @@
 
 import contextlib
 import csv
+import json
 import os
 import subprocess
 import sys
@@ -436,8 +437,8 @@ def test_evaluate_runs_the_perception_loop_by_default(tmp_path):
     tiny = [
         "objects=[mug]",
         "occlusions=[[0.0,1],[0.5,1]]",
-        "grid.t_limits=[0.01,0.0,0.0]",
-        "grid.r_limits=[0.0,0.0,0.0]",
+        "perception.grid.t_limits=[0.01,0.0,0.0]",
+        "perception.grid.r_limits=[0.0,0.0,0.0]",
         "perception.seeds=[0]",
         "perception.tuning_seeds=[1]",
         "perception.world.draws=2",
@@ -445,7 +446,7 @@ def test_evaluate_runs_the_perception_loop_by_default(tmp_path):
     ]
     proc = run([*EVALUATE, *tiny], tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    out = tmp_path / "results"
+    out = tmp_path / "results" / "reduced"  # the perception mode's own default folder
     with open(out / "table_grasp.csv", newline="") as f:
         reader = csv.DictReader(f)
         head, rows = reader.fieldnames, list(reader)
@@ -477,5 +478,9 @@ def test_evaluate_runs_the_perception_loop_by_default(tmp_path):
         "table_grasp.md",
     ):
         assert (out / name).is_file()
+    timings = json.loads((out / "timings_grasp.json").read_text())
+    assert timings["tracked"] == {"mug": 4}  # 2 trials x (table + tuning seed), none resumed
+    assert {"sweep/mug", "trials/mug", "run"} <= set(timings["cpu_s"])
+    assert timings["cpu_s"]["run"] >= timings["cpu_s"]["sweep/mug"] + timings["cpu_s"]["trials/mug"]
     bad = run([*EVALUATE, "mode=dream"], tmp_path)
     assert bad.returncode != 0 and "dream" in bad.stderr

@@ -38,6 +38,42 @@ def test_evaluate_yaml_is_the_default_config():
         experiment.config_from_dict({**d, "mode": "real"})
 
 
+def test_the_default_perception_run_is_the_reduced_one():
+    """`taskpose-evaluate`'s default (RESULTS.md, "Time"): one table seed and one tuning seed, the
+    reduced grid, 4 physics draws; its own maps and results folders, so the committed full run's
+    journal and tables are never overwritten. The synthetic mode keeps the CPU grid."""
+    from taskpose_mjx.evaluation.experiments import grasp_perception
+
+    text = resources.files("taskpose_mjx.conf").joinpath("experiment/grasp.yaml").read_text()
+    c = experiment.config_from_dict(yaml.safe_load(text))
+    assert c.seeds == (0,) and c.tuning_seeds == (100,) and c.world.draws == 4
+    trials = len(c.objects) * len(grasp_perception.trial_plan(c)) * 2
+    assert trials == 200  # against the full run's 600
+    # tx, ty: ±2 cm at 1 cm; tz fixed; rx, ry: ±20° at 20°; rz: the circle at 20°.
+    assert c.grid.shape == (5, 5, 1, 3, 3, 18)
+    assert (c.maps_dir, c.results_dir) == ("maps/grasp_reduced", "results/reduced")
+    synthetic = experiment.config_from_dict({**yaml.safe_load(text), "mode": "synthetic"})
+    assert synthetic.grid.shape == (5, 5, 3, 3, 3, 36) and synthetic.results_dir == "results"
+
+
+def test_the_perception_mode_refuses_the_synthetic_modes_own_keys():
+    """A top-level `grid`, `maps_dir` or `results_dir` is the synthetic mode's: the perception
+    mode reads those under `perception`, and says so instead of ignoring them."""
+    d = yaml.safe_load(
+        resources.files("taskpose_mjx.conf").joinpath("experiment/grasp.yaml").read_text()
+    )
+    for key, value in (("results_dir", "elsewhere"), ("maps_dir", "maps/x")):
+        with pytest.raises(ValueError, match=f"reads perception.{key}, not {key}"):
+            experiment.config_from_dict({**d, key: value})
+    grid = {**d["grid"], "r_step": d["grid"]["r_step"] / 2}
+    with pytest.raises(ValueError, match="reads perception.grid, not grid"):
+        experiment.config_from_dict({**d, "grid": grid})
+    own = {**d["perception"]["grid"], "t_step": 0.02}
+    moved = {**d, "perception": {**d["perception"], "grid": own, "results_dir": "elsewhere"}}
+    c = experiment.config_from_dict(moved)
+    assert c.grid.shape == (3, 3, 1, 3, 3, 18) and c.results_dir == "elsewhere"
+
+
 def test_config_refuses_unknown_keys():
     with pytest.raises(ValueError, match="unknown experiment config keys"):
         experiment.config_from_dict({"seeds": 3})

@@ -180,6 +180,7 @@ def test_an_interrupted_run_resumes_from_its_journal_and_loses_no_finished_trial
     monkeypatch.setattr(ex, "_track", lambda *a, **kw: calls.append(a[4:6]) or track(*a, **kw))
     resumed = ex.run(config)
     assert calls == [(0, 1)]  # only the trial that was cut off is tracked again
+    assert resumed.tracked == {"mug": 1}  # what timings_grasp.json reports
     assert len(resumed.views) == 4 * 8 and {v.seed for v in resumed.views} == {0, 9}
 
     def never(*args, **kw):
@@ -188,6 +189,7 @@ def test_an_interrupted_run_resumes_from_its_journal_and_loses_no_finished_trial
     monkeypatch.setattr(ex, "_track", never)
     again = ex.run(config)
     assert again.views == resumed.views and again.rows == resumed.rows
+    assert again.tracked == {"mug": 0}
     # Another config is refused in one line, not mixed in.
     other = dataclasses.replace(config, ours_p_thres=0.01)
     with pytest.raises(JournalError, match="another experiment config"):
