@@ -73,6 +73,13 @@ def main() -> None:
     )
     parser.add_argument("--translations", type=int, default=None)
     parser.add_argument(
+        "--timestep",
+        type=float,
+        default=None,
+        help="one timestep for every object (default: each object's own, the mug's 1 ms); 0.004 "
+        "is the physics of RESULTS.md's reported run, whose journal it resumes",
+    )
+    parser.add_argument(
         "--grid",
         choices=tuple(GRIDS),
         default="cpu",
@@ -108,6 +115,8 @@ def main() -> None:
     elif args.translations:
         tracker = dataclasses.replace(perception.tracker, translations=args.translations)
         perception = dataclasses.replace(perception, tracker=tracker)
+    if args.timestep:
+        sim = dataclasses.replace(sim, timestep=args.timestep)
     results_dir = args.results or os.path.join(
         os.path.dirname(os.path.abspath(args.out)), "results"
     )
