@@ -4,6 +4,7 @@ import csv
 import dataclasses
 import math
 from importlib import resources
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -234,3 +235,39 @@ def test_gu_passes_resolved_views_at_its_level():
                 passed.append(gu.decide(view.estimate, view.samples, view.weights, ctx))
     assert len(passed) > 40
     assert np.mean(passed) > 0.85, np.mean(passed)
+
+
+def test_the_reported_perception_runs_command_resumes_its_committed_journal():
+    """RESULTS.md's `taskpose-evaluate` command of the reported run (the mug at the 4 ms every object
+    had then) hashes to the committed journal's head, so it resumes it; without the 4 ms it must not
+    (the mug steps at its own 1 ms now), or a journal of other physics would be read as this one's."""
+    import json
+
+    from hydra import compose, initialize_config_module
+    from omegaconf import OmegaConf
+
+    from taskpose_mjx.cli import evaluate_job
+    from taskpose_mjx.evaluation.experiments import grasp_perception
+    from taskpose_mjx.evaluation.experiments.journal import config_hash
+
+    journal = Path(__file__).resolve().parents[1] / "results" / grasp_perception.JOURNAL
+    with open(journal) as f:
+        head = json.loads(f.readline())["config_hash"]
+    overrides = [
+        "perception.seeds=[0,1,2,3,4]",
+        "perception.world.ycb_dir=../shared/ycb",
+        "perception.world.coacd_cache=tests/data/coacd",
+        "perception.maps_dir=maps/grasp_reduced_r2",
+        "perception.results_dir=results",
+    ]
+    hashes = []
+    with initialize_config_module("taskpose_mjx.conf", version_base=None):
+        for extra in (["+sim.timestep=0.004"], []):
+            d = OmegaConf.to_container(
+                compose("evaluate", overrides=overrides + extra), resolve=True
+            )
+            del d["task"]
+            _, config = evaluate_job(d, "grasp")
+            hashes.append(config_hash(grasp_perception.journal_config(config)))
+    assert hashes[0] == head
+    assert hashes[1] != head
