@@ -61,14 +61,6 @@ def random_poses(rng, errors):
     return out
 
 
-def one_block_map(grid, factor, parent, children):
-    """A multiscale map with one refined block (level 1) under level-0 cell `parent`."""
-    factors = level_factors(grid, RefineSpec(levels=1, factor=factor))
-    table = np.full(grid.size, -1, np.int32)
-    table[parent] = 0
-    return factors[0], table, children
-
-
 @pytest.mark.parametrize("factor", [2, 3])
 def test_one_refined_block_scores_each_sample_from_the_right_level(factor):
     grid = small_grid()

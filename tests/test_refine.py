@@ -48,6 +48,27 @@ def finest_codes(store) -> tuple[np.ndarray, np.ndarray]:
     return amap.code_at(level, key), fake.fake_outcome(fine.centres(index))
 
 
+def fake_cells(store, level: int, samples: int, seed: int, threshold: float = 0.01):
+    """The independent count of one level's cells: the fake's codes at each cell's sub-cell
+    draws, their majority (a tie to the lower code) and their success rate, by cell key."""
+    amap = multiscale.open_multiscale(store)
+    index = amap.cell_index(level)
+    draws = SubcellDraws(amap.lattices[level], level, samples, seed)
+    codes = fake.fake_outcome(draws.at(np.arange(len(index)), index), threshold)
+    majority = np.array([np.bincount(c, minlength=5).argmax() for c in codes.T], np.uint8)
+    return majority, np.isin(codes, (2, 3)).mean(0)
+
+
+def assert_cells_are_the_fakes(store, samples: int, seed: int) -> None:
+    """Every cell of every stored level holds the fake's majority code and rate at its draws."""
+    amap = multiscale.open_multiscale(store)
+    assert amap.complete == 1.0
+    for level in range(amap.depth + 1):
+        codes, rates = fake_cells(store, level, samples, seed)
+        np.testing.assert_array_equal(amap.codes(level), codes)
+        np.testing.assert_allclose(amap.rates(level), rates, atol=1e-3)
+
+
 def test_refinement_reaches_the_fine_labels_with_fewer_simulations(tmp_path):
     summary = refined(tmp_path / "m.zarr")
     got, truth = finest_codes(tmp_path / "m.zarr")
@@ -156,6 +177,22 @@ def test_subcell_rates_are_reproducible_by_seed(tmp_path):
     np.testing.assert_allclose(a, expected, atol=1e-3)
 
 
+def test_refined_rates_are_reproducible_by_seed(tmp_path):
+    def store(name, seed, batch):
+        cfg = RefineConfig(enabled=True, levels=1, samples_per_cell=4, seed=seed)
+        refined(tmp_path / name, cfg, fake.FakeConfig(sim=fake.FakeSimConfig(batch_size=batch)))
+        return tmp_path / name
+
+    a, b, c = store("a.zarr", 3, 64), store("b.zarr", 3, 17), store("c.zarr", 4, 64)
+    assert _array_bytes(a) == _array_bytes(b)
+    assert_cells_are_the_fakes(a, 4, seed=3)
+    assert_cells_are_the_fakes(c, 4, seed=4)
+    # The seed reaches the refined levels: seed 4's level-1 rates are not those of seed 3's draws.
+    rates = multiscale.open_multiscale(c).rates(1)
+    assert np.sum((rates > 0) & (rates < 1)) > 10
+    assert not np.allclose(rates, fake_cells(c, 1, 4, seed=3)[1], atol=1e-3)
+
+
 def test_soft_acceptance_scores_the_rates(tmp_path):
     from taskpose_mjx.core.success_probability import success_probability
 
@@ -217,6 +254,9 @@ def test_sigkill_during_refinement_then_resume_is_byte_identical(tmp_path):
     slow = fake.FakeConfig(sim=fake.FakeSimConfig(batch_size=64, sleep=0.02))
     clean = tmp_path / "clean.zarr"
     refined(clean, cfg=cfg, sim_cfg=slow)
+    # The bytes to reach are a right map: both levels, every cell the fake's at its draws.
+    assert multiscale.open_multiscale(clean).depth == 2
+    assert_cells_are_the_fakes(clean, 2, seed=0)
     expected = _array_bytes(clean)
     rng = random.Random(1)
     for run in range(2):
