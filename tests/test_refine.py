@@ -11,10 +11,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import zarr
 
 from taskpose_mjx.cli import refine_shorthand
 from taskpose_mjx.core import acceptance_map, multiscale
 from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.core.multiscale import RefineSpec
 from taskpose_mjx.sim.refine import RefineConfig, SubcellDraws, run_refine
 from taskpose_mjx.sim.sweep import run_sweep
 
@@ -93,6 +95,74 @@ def test_refinement_reaches_the_fine_labels_with_fewer_simulations(tmp_path):
     # Re-running finds everything done.
     again = refined(tmp_path / "m.zarr")
     assert not any(s.computed_now for s in again.levels)
+
+
+def _hand_refine(store: Path, grid: ErrorGrid, parent: int, children: np.ndarray) -> None:
+    """Adds by hand, with zarr alone, one refined level holding one block under `parent`."""
+    (f,) = multiscale.level_factors(grid, RefineSpec(levels=1))
+    group = zarr.open_group(store, mode="r+", use_consolidated=False)
+    refine = group.create_group(multiscale.REFINE_GROUP)
+    refine.attrs["factors"] = [list(f)]
+    level = refine.create_group(multiscale.level_name(1))
+    level.create_array("parent", shape=(1,), dtype="int64")[...] = [parent]
+    level.create_array("outcome", shape=(1, children.size), dtype="uint8")[...] = children[None]
+    level.create_array("done", shape=(1,), dtype="uint8", fill_value=0)
+    level.attrs["chunks"] = 1
+
+
+def test_a_store_with_one_refined_block_scores_each_sample_from_its_level(tmp_path):
+    from taskpose_mjx.core.success_probability import success_probability
+
+    grid, store = slice_grid(), tmp_path / "m.zarr"
+    run_sweep(store, grid, fake.FakeSimulator(FAKE), progress=False)
+    level0 = acceptance_map.open_acceptance(store).outcome[...]
+    # The parent at tx = 1 cm (the fake's edge) and rz = -pi (the periodic seam), a failure; its
+    # eight children (halves of tx, ty, rz) hold hand-picked codes, mostly accepted, so a sample
+    # scored from the wrong level shows.
+    parent_idx = (3, 2, 0, 0, 0, 0)
+    children = np.array([2, 1, 3, 2, 1, 2, 2, 3], np.uint8)
+    assert level0[parent_idx] == 1
+    _hand_refine(store, grid, int(np.ravel_multi_index(parent_idx, grid.shape)), children)
+    rng = np.random.default_rng(4)
+    centre = np.array([grid.axes[a][k] for a, k in enumerate(parent_idx)])
+    errors = np.zeros((4000, 6))
+    steps = np.array([0.01, 0.01, np.pi / 6])
+    errors[:2000, [0, 1, 5]] = centre[[0, 1, 5]] + rng.uniform(-0.6, 0.6, (2000, 3)) * steps
+    errors[2000:, [0, 1, 5]] = rng.uniform(-1, 1, (2000, 3)) * [0.024, 0.024, np.pi]
+    errors[:, 5] = np.angle(np.exp(1j * errors[:, 5]))
+
+    k = np.round((errors - np.asarray(grid.starts)) / np.asarray(grid.steps)).astype(int)
+    k[:, 5] %= grid.shape[5]
+    inside = np.all((k[:, :2] >= 0) & (k[:, :2] < 5), axis=1)
+    k = np.clip(k, 0, np.asarray(grid.shape) - 1)
+    in_parent = np.all(k == parent_idx, axis=1)
+    assert in_parent.sum() > 1000 and (inside & ~in_parent).sum() > 2000
+
+    def reference(done: bool, count_unstable: bool) -> np.ndarray:
+        # Plain numpy: the level-0 cell by rounding; inside the parent, once its block is done,
+        # the child on the error's side of the centre along tx, ty and rz (wrapped).
+        d = np.angle(np.exp(1j * (errors - centre)))
+        child = 4 * (d[:, 0] > 0) + 2 * (d[:, 1] > 0) + (d[:, 5] > 0)
+        codes = np.where(in_parent & done, children[child], level0[tuple(k.T)])
+        accepted = (codes == 2) | (count_unstable & (codes == 3))
+        return np.where(inside, accepted, 0.0)
+
+    samples = np.tile(np.eye(4), (len(errors), 1, 1))
+    samples[:, :2, 3] = errors[:, :2]
+    c, s = np.cos(errors[:, 5]), np.sin(errors[:, 5])
+    samples[:, 0, 0], samples[:, 0, 1], samples[:, 1, 0], samples[:, 1, 1] = c, -s, s, c
+    for done in (False, True):  # a block not flagged done is not read: its parent's code is
+        if done:
+            zarr.open_array(store / "refine" / "level_1" / "done", mode="r+")[0] = 1
+        amap = multiscale.open_multiscale(store)
+        for count_unstable in (True, False):
+            expected = reference(done, count_unstable)
+            acc = amap.acceptance(count_unstable=count_unstable)
+            value, _, inside_got = acc.lookup(errors, np)
+            np.testing.assert_array_equal(inside_got, inside)
+            np.testing.assert_array_equal(np.where(inside, value, 0.0), expected)
+            p = success_probability(acc, grid, np.eye(4), samples)
+            np.testing.assert_allclose(float(p), expected.mean(), atol=1e-6)
 
 
 class SeamSimulator(fake.FakeSimulator):
