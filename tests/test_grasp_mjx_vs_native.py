@@ -7,7 +7,6 @@ change that empties a class fails loudly instead of weakening the test) and with
 per-class recall and Cohen's kappa against the design's bar (recall >= 0.9, kappa >= 0.85).
 """
 
-import concurrent.futures
 import dataclasses
 import json
 import os
@@ -32,8 +31,9 @@ AGREEMENT = Path(__file__).resolve().parent / "data" / "agreement"
 YCB = Path(os.environ.get("TASKPOSE_YCB", Path(__file__).resolve().parents[2] / "shared" / "ycb"))
 COACD_CACHE = Path(__file__).resolve().parent / "data" / "coacd"
 # impl=jax compiles for minutes on multi-hull objects on 2 CPU cores: 20 cells per class of the
-# one-hull box and 10 of the four-hull mustard bottle (default suite), 20 of the bottle and the
-# whole stored sets (24 per class, slow), the GPU all five real meshes with warp.
+# one-hull box (default suite), 10 and 20 of the four-hull mustard bottle and the whole stored sets
+# (24 per class, slow: the bottle's 10 took the default suite past 15 minutes on 2 cores), the GPU
+# all five real meshes with warp.
 JAX_OBJECTS = ("cracker_box", "mustard_bottle")
 MIN_PER_CLASS = 20
 CLASSES = (Outcome.FAILURE, Outcome.SUCCESS, Outcome.UNSTABLE)
@@ -115,11 +115,11 @@ def _small_set(cfg: grasp.GraspConfig, name: str, per_class: int = MIN_PER_CLASS
     return errors[take], codes[take], [ms[i] for i in take]
 
 
-# The default suite's two objects and their native cells per class. The one-hull box: 20 of each
-# class. The four-hull bottle compiles for about 75 CPU s and rolls out about 2.5 CPU s a cell
+# Two objects and their native cells per class. The one-hull box: 20 of each class (default
+# suite). The four-hull bottle compiles for about 75 CPU s and rolls out about 2.5 CPU s a cell
 # (`benchmarks/jax_agreement_cost.py`), so it takes its first 10 of each class (one miss per class
-# still passes the recall bar, as two of 20 do); `-m slow` runs its first 20 (kappa 0.925,
-# docs/physics.md).
+# still passes the recall bar, as two of 20 do), slow-marked: beside the box it took the default
+# suite to 15 min 33 s on 2 cores; `-m slow` also runs its first 20 (kappa 0.925, docs/physics.md).
 SMALL_SETS = {"cracker_box": MIN_PER_CLASS, "mustard_bottle": MIN_PER_CLASS // 2}
 
 
@@ -128,16 +128,6 @@ def _small_run(name: str, per_class: int):
     errors, want, ms = _small_set(cfg, name, per_class)
     got, codes = _jax_measures(cfg, errors)
     return per_class, want, ms, got, codes
-
-
-@pytest.fixture(scope="module")
-def small_runs():
-    """Both objects' runs at once, one thread each. XLA compiles and runs each program on one core
-    with the GIL released, so on two cores the pair takes about the slower one's time instead of
-    the sum; the measures are the same as one at a time."""
-    with concurrent.futures.ThreadPoolExecutor(len(SMALL_SETS)) as pool:
-        futures = {name: pool.submit(_small_run, name, k) for name, k in SMALL_SETS.items()}
-        return {name: f.result() for name, f in futures.items()}
 
 
 def _assert_small_agreement(name: str, run) -> None:
@@ -157,11 +147,12 @@ def _assert_small_agreement(name: str, run) -> None:
     _check(want, codes, f"{name} jax, {len(want)} cells", per_class)
 
 
-@pytest.mark.parametrize("name", SMALL_SETS)
-def test_jax_agrees_with_native_on_small_stratified_sets(name, small_runs):
-    """`SMALL_SETS[name]` native cells of each of failure, success and unstable (the first test
-    runs both objects, in `small_runs`)."""
-    _assert_small_agreement(name, small_runs[name])
+@pytest.mark.parametrize(
+    "name", ["cracker_box", pytest.param("mustard_bottle", marks=pytest.mark.slow)]
+)
+def test_jax_agrees_with_native_on_small_stratified_sets(name):
+    """`SMALL_SETS[name]` native cells of each of failure, success and unstable."""
+    _assert_small_agreement(name, _small_run(name, SMALL_SETS[name]))
 
 
 @pytest.mark.slow  # one compilation of the four-hull bottle and 60 cells: about 250 CPU s
