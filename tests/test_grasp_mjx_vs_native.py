@@ -31,9 +31,8 @@ AGREEMENT = Path(__file__).resolve().parent / "data" / "agreement"
 YCB = Path(os.environ.get("TASKPOSE_YCB", Path(__file__).resolve().parents[2] / "shared" / "ycb"))
 COACD_CACHE = Path(__file__).resolve().parent / "data" / "coacd"
 # impl=jax compiles for minutes on multi-hull objects on 2 CPU cores: 20 cells per class of the
-# one-hull box (default suite), 10 and 20 of the four-hull mustard bottle and the whole stored sets
-# (24 per class, slow: the bottle's 10 took the default suite past 15 minutes on 2 cores), the GPU
-# all five real meshes with warp.
+# one-hull box (default suite) and of the four-hull mustard bottle (slow), the whole stored sets
+# (24 per class, slow), the GPU all five real meshes with warp.
 JAX_OBJECTS = ("cracker_box", "mustard_bottle")
 MIN_PER_CLASS = 20
 CLASSES = (Outcome.FAILURE, Outcome.SUCCESS, Outcome.UNSTABLE)
@@ -77,13 +76,13 @@ def test_agreement_statistics_against_hand_counts():
     assert agreement(native, np.ones(30, int))["kappa"] == pytest.approx(0.0)
 
 
-def _check(native: np.ndarray, got: np.ndarray, label: str, per_class: int = MIN_PER_CLASS) -> None:
+def _check(native: np.ndarray, got: np.ndarray, label: str) -> None:
     a = agreement(native, got)
     print(f"\n{label}: recall {a['recall']}, kappa {a['kappa']:.3f}")
     print("rows native 1..4, columns MJX 1..4\n", a["confusion"])
     counts = np.bincount(native, minlength=5)
-    assert all(counts[k] >= per_class for k in CLASSES), (
-        f"{label}: the stored cells no longer hold {per_class} native cells of each class "
+    assert all(counts[k] >= MIN_PER_CLASS for k in CLASSES), (
+        f"{label}: the stored cells no longer hold {MIN_PER_CLASS} native cells of each class "
         f"({counts[1:].tolist()}); rerun benchmarks/physics.py scan and select"
     )
     assert min(a["recall"].values()) >= 0.9 and a["kappa"] >= 0.85, a
@@ -100,10 +99,9 @@ def _jax_measures(cfg: grasp.GraspConfig, errors: np.ndarray):
     return got, np.asarray(jax.vmap(lambda x: grasp.classify(x, cfg.task, jp))(got))
 
 
-def _small_set(cfg: grasp.GraspConfig, name: str, per_class: int = MIN_PER_CLASS):
-    """The first `per_class` stored cells of each class as native MuJoCo simulates them now, with
-    their native measures (a physics change that leaves fewer than `MIN_PER_CLASS` of a class in
-    the stored set fails here, loudly)."""
+def _small_set(cfg: grasp.GraspConfig, name: str):
+    """The first `MIN_PER_CLASS` stored cells of each class as native MuJoCo simulates them now,
+    with their native measures (a physics change that empties a class fails here, loudly)."""
     errors = _cells(name)
     codes, ms = _native_measures(cfg, errors)
     counts = np.bincount(codes, minlength=5)
@@ -111,31 +109,24 @@ def _small_set(cfg: grasp.GraspConfig, name: str, per_class: int = MIN_PER_CLASS
         f"{name}: the stored cells no longer hold {MIN_PER_CLASS} native cells of each class "
         f"({counts[1:].tolist()}); rerun benchmarks/physics.py scan and select"
     )
-    take = np.concatenate([np.flatnonzero(codes == k)[:per_class] for k in CLASSES])
+    take = np.concatenate([np.flatnonzero(codes == k)[:MIN_PER_CLASS] for k in CLASSES])
     return errors[take], codes[take], [ms[i] for i in take]
 
 
-# Two objects and their native cells per class. The one-hull box: 20 of each class (default
-# suite). The four-hull bottle compiles for about 75 CPU s and rolls out about 2.5 CPU s a cell
-# (`benchmarks/jax_agreement_cost.py`), so it takes its first 10 of each class (one miss per class
-# still passes the recall bar, as two of 20 do), slow-marked: beside the box it took the default
-# suite to 15 min 33 s on 2 cores; `-m slow` also runs its first 20 (kappa 0.925, docs/physics.md).
-SMALL_SETS = {"cracker_box": MIN_PER_CLASS, "mustard_bottle": MIN_PER_CLASS // 2}
-
-
-def _small_run(name: str, per_class: int):
+# One compilation per object, then 60 cells of 738 steps: 111 s for the one-hull box, 257 s for the
+# four-hull bottle on two idle cores. The bottle's is slow-marked to keep the default suite under
+# 15 minutes; it passes (kappa 0.925, docs/physics.md).
+@pytest.mark.parametrize(
+    "name", ["cracker_box", pytest.param("mustard_bottle", marks=pytest.mark.slow)]
+)
+def test_jax_agrees_with_native_on_small_stratified_sets(name):
+    """20 native cells of each of failure, success and unstable: per-class recall >= 0.9 and
+    kappa >= 0.85; on the cells both call a success, the object's rise and the pad forces agree."""
     cfg = _cfg(name, impl="jax")
-    errors, want, ms = _small_set(cfg, name, per_class)
+    errors, want, ms = _small_set(cfg, name)
     got, codes = _jax_measures(cfg, errors)
-    return per_class, want, ms, got, codes
-
-
-def _assert_small_agreement(name: str, run) -> None:
-    """Per-class recall >= 0.9 and kappa >= 0.85; on the cells both call a success, the object's
-    rise and the pad forces agree."""
-    per_class, want, ms, got, codes = run
     both = (want == Outcome.SUCCESS) & (codes == Outcome.SUCCESS)
-    assert both.sum() >= per_class // 2
+    assert both.sum() >= MIN_PER_CLASS // 2
     rise = np.array([x.rise for x in ms])
     np.testing.assert_allclose(np.asarray(got.rise)[both], rise[both], atol=3e-3)
     touch = np.array([x.touch for x in ms])[both]
@@ -144,20 +135,7 @@ def _assert_small_agreement(name: str, run) -> None:
     # native, 53/93 N jax): every reading within 10 %, and the typical one within 1 %.
     rel = np.abs(np.asarray(got.touch)[both] - touch) / touch
     assert rel.max() <= 0.10 and np.median(rel) <= 0.01, rel
-    _check(want, codes, f"{name} jax, {len(want)} cells", per_class)
-
-
-@pytest.mark.parametrize(
-    "name", ["cracker_box", pytest.param("mustard_bottle", marks=pytest.mark.slow)]
-)
-def test_jax_agrees_with_native_on_small_stratified_sets(name):
-    """`SMALL_SETS[name]` native cells of each of failure, success and unstable."""
-    _assert_small_agreement(name, _small_run(name, SMALL_SETS[name]))
-
-
-@pytest.mark.slow  # one compilation of the four-hull bottle and 60 cells: about 250 CPU s
-def test_jax_agrees_with_native_on_20_cells_per_class_of_the_bottle():
-    _assert_small_agreement("mustard_bottle", _small_run("mustard_bottle", MIN_PER_CLASS))
+    _check(want, codes, f"{name} jax, {len(errors)} cells")
 
 
 @pytest.mark.slow
