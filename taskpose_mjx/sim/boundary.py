@@ -337,14 +337,20 @@ def _sharded(
 
 
 _WORKER_STATE: Any = None  # what `init` built in this pool process
+_WORKER_BARRIER: Any = None  # the pool's start barrier, shared by all its workers
 
 
-def _start_worker(init: Callable[..., Any], args: tuple) -> None:
-    global _WORKER_STATE
+def _start_worker(init: Callable[..., Any], args: tuple, barrier: Any) -> None:
+    global _WORKER_STATE, _WORKER_BARRIER
     # Ctrl-C reaches the whole process group; the parent handles it (saves, reports, closes the
     # pool), a worker dying of it would only add a traceback per worker.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _WORKER_BARRIER = barrier
     _WORKER_STATE = init(*args)
+
+
+def _wait_for_all_workers() -> None:
+    _WORKER_BARRIER.wait()
 
 
 def _run_chunk(run: Callable[[Any, tuple], np.ndarray], chunk: tuple) -> np.ndarray:
@@ -389,12 +395,26 @@ class PoolSimulator(_Batches):
         self._run = run
         self._prepare = prepare if prepare is not None else (lambda errors: (errors,))
         # spawn, not fork: the parent may have JAX's threads running.
+        context = multiprocessing.get_context("spawn")
+        barrier = context.Barrier(self.workers)
         self._pool = concurrent.futures.ProcessPoolExecutor(
             self.workers,
-            mp_context=multiprocessing.get_context("spawn"),
+            mp_context=context,
             initializer=_start_worker,
-            initargs=(init, tuple(init_args)),
+            initargs=(init, tuple(init_args), barrier),
         )
+        # The executor starts a worker only when a submit finds none idle, and each start blocks
+        # until the child has read its init arguments (a mesh's hulls: 0.6 MB). Left to start on
+        # demand, workers kept starting inside the first dispatches, stalling each by seconds (7-9 s
+        # with 16 workers on a GPU host, BENCHMARKS.md). One task per worker that returns only
+        # once every worker runs one leaves no submit an idle worker: all start here, now.
+        try:
+            for f in [self._pool.submit(_wait_for_all_workers) for _ in range(self.workers)]:
+                f.result()
+        except BaseException:
+            barrier.abort()
+            self._pool.shutdown(cancel_futures=True)
+            raise
 
     def dispatch(self, errors: np.ndarray) -> Thunk:
         """Starts (batch_size, 6) errors on the pool; the thunk blocks and gives uint8 codes."""
