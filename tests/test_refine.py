@@ -17,6 +17,7 @@ from taskpose_mjx.cli import refine_shorthand
 from taskpose_mjx.core import acceptance_map, multiscale
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.core.multiscale import RefineSpec
+from taskpose_mjx.sim import refine
 from taskpose_mjx.sim.refine import RefineConfig, SubcellDraws, run_refine
 from taskpose_mjx.sim.sweep import run_sweep
 
@@ -403,3 +404,54 @@ def test_the_same_bytes_whatever_the_batch_size(tmp_path):
     big = fake.FakeConfig(sim=fake.FakeSimConfig(batch_size=4096))
     refined(tmp_path / "b.zarr", cfg=cfg, sim_cfg=big)
     assert _array_bytes(tmp_path / "a.zarr") == _array_bytes(tmp_path / "b.zarr")
+
+
+def test_counts_from_the_done_flags_are_the_cells_of_a_partly_computed_store(tmp_path, monkeypatch):
+    # Chunks of 16 blocks, so that each level spans many; ry reaches ±90°, so that the children
+    # of its edge cells beyond ±90° are unreachable.
+    monkeypatch.setattr(refine, "CHUNK_CELLS", 256)
+    grid = ErrorGrid((0.01, 0.0, 0.01), 0.01, (0.0, np.pi / 2, np.pi), np.pi / 4)
+    store = tmp_path / "m.zarr"
+    refined(store, grid=grid)
+    # As a run stopped mid-level leaves level 2: chunks never written (flag and codes absent) and
+    # chunks whose codes were written but not their flag.
+    level2 = store / multiscale.REFINE_GROUP / multiscale.level_name(2)
+    group = acceptance_map._open_group(store, writable=True)["refine/level_2"]
+    chunks = group.attrs["chunks"]
+    lost, unflagged = np.split(np.random.default_rng(0).permutation(chunks)[: chunks // 2], [9])
+    for c in lost:
+        (level2 / "done" / "c" / str(c)).unlink()
+        (level2 / "outcome" / "c" / str(c) / "0").unlink()
+    group["done"].oindex[unflagged] = 0
+    amap, ref = multiscale.open_multiscale(store), multiscale.open_multiscale(store)
+    summary = refine._summary(amap, [0, 0, 0], 1, 0.0, amap.lattices[-1])
+    for level in range(3):
+        index = ref.cell_index(level)
+        reach = ~multiscale.unreachable(ref.lattices[level], index)
+        if level == 0:
+            done = ref.done_cells(0)
+        else:  # every flag read through zarr, each chunk's cells after it
+            g = ref.level_group(level)
+            flags = g["done"][...].astype(bool)[: g.attrs["chunks"]]
+            np.testing.assert_array_equal(amap.done_flags(level), flags)
+            done = np.repeat(flags, g["outcome"].chunks[0] * g["outcome"].shape[1])[: len(reach)]
+        counts = amap.level_counts(level)
+        assert counts == multiscale.LevelCounts(
+            len(reach), int(done.sum()), int(reach.sum()), int((reach & done).sum())
+        )
+        np.testing.assert_array_equal(amap.done_cells(level), done)
+        np.testing.assert_array_equal(
+            amap.code_counts(level), np.bincount(ref.codes(level), minlength=5)
+        )
+        for axis in range(6):
+            np.testing.assert_array_equal(amap.axis_index(level, axis), index[:, axis])
+        s = summary.levels[level]
+        assert (s.cells, s.simulated) == (len(reach), reach.sum())
+        assert s.simulations == (reach & done).sum() and s.complete == done.mean()
+    # The store is what it should be to test this: unreachable cells, a level partly computed,
+    # and the chunks missing from the store found by listing it (not by reading every chunk): a
+    # flag of 0 is not stored either (zarr drops a chunk of fill values).
+    assert 0 < counts.reachable_computed < counts.reachable < counts.cells
+    every = set(range(chunks))
+    assert set(multiscale.stored_chunks(group["outcome"])) == every - set(lost)
+    assert set(multiscale.stored_chunks(group["done"])) == every - set(lost) - set(unflagged)

@@ -35,15 +35,19 @@ import dataclasses
 import functools
 import math
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import jax
 import jax.numpy as jp
 import numpy as np
+import zarr
 from jax.typing import ArrayLike
+from zarr.storage import LocalStore
 
 from taskpose_mjx.core import se3
 from taskpose_mjx.core.grid import AXIS_NAMES, PERIODIC_TOLERANCE, RY_LIMIT, ErrorGrid
+from taskpose_mjx.outcomes import Outcome
 
 _RY = AXIS_NAMES.index("ry")
 
@@ -173,6 +177,13 @@ def unreachable(lattice: Lattice, index: np.ndarray) -> np.ndarray:
     """Bool (...,): cells of per-axis indices (..., 6) whose ry centre lies beyond ±π/2."""
     ry = lattice.centres(index)[..., _RY]
     return np.abs(ry) > RY_LIMIT + PERIODIC_TOLERANCE
+
+
+def reachable_ry(lattice: Lattice) -> np.ndarray:
+    """Bool (K,) over the lattice's ry indices: whether cells of that ry can be reached."""
+    index = np.zeros((lattice.shape[_RY], 6), np.int64)
+    index[:, _RY] = np.arange(lattice.shape[_RY])
+    return ~unreachable(lattice, index)
 
 
 def finest_index(lattice: Lattice, errors, xp=jp):
@@ -400,6 +411,44 @@ def level_name(level: int) -> str:
     return f"level_{level}"
 
 
+def stored_chunks(array: zarr.Array) -> np.ndarray:
+    """Sorted int64 indices of the chunks of `array` (chunked along axis 0 only) its store holds.
+
+    A chunk never written reads as the fill value, so a reader may skip it; finding which chunks
+    exist by reading them costs one store lookup per chunk (52,233 for the done flags of the
+    default 6-D grid's level 2, about 10 s), listing a local store's directory a few ms. Any other
+    array or store answers every chunk, so that its reader reads them all.
+    """
+    n = -(-array.shape[0] // array.chunks[0]) if array.shape[0] else 0
+    every = np.arange(n, dtype=np.int64)
+    store = array.store_path.store
+    whole = tuple(array.chunks[1:]) == tuple(array.shape[1:]) and array.shards is None
+    if not (isinstance(store, LocalStore) and whole):
+        return every
+    base = Path(store.root) / array.store_path.path
+    present = {p.relative_to(base).as_posix() for p in base.rglob("*") if p.is_file()}
+    tail = (0,) * (array.ndim - 1)
+    keys = (array.metadata.encode_chunk_key((int(i), *tail)) for i in every)
+    return every[np.fromiter((k in present for k in keys), bool, count=n)]
+
+
+@dataclasses.dataclass(frozen=True)
+class LevelCounts:
+    """How many cells of a stored level there are, can be reached, and are computed.
+
+    Attributes:
+      cells: the level's cells.
+      computed: cells in chunks flagged done.
+      reachable: cells whose ry centre lies within ±π/2 (`unreachable`): those a sweep simulates.
+      reachable_computed: reachable cells in chunks flagged done.
+    """
+
+    cells: int
+    computed: int
+    reachable: int
+    reachable_computed: int
+
+
 @dataclasses.dataclass
 class MultiscaleMap:
     """An opened multiscale store: the level-0 acceptance map and its refined levels.
@@ -457,6 +506,30 @@ class MultiscaleMap:
             self._cache["codes", level] = codes
         return self._cache["codes", level]
 
+    def cells(self, level: int) -> int:
+        """Cells at a level (level 0: the grid's; a refined level: blocks x block size)."""
+        if level == 0:
+            return self.grid.size
+        return self.blocks(level) * math.prod(self.factors[level - 1])
+
+    def code_counts(self, level: int) -> np.ndarray:
+        """Int64 (len(Outcome),): the level's cells per outcome code, not computed (0) included.
+
+        The same as `np.bincount(codes(level))`; at a refined level whose codes are not loaded,
+        only the chunks the store holds are read (the others hold the fill value, 0).
+        """
+        if level == 0 or ("codes", level) in self._cache:
+            return np.bincount(self.codes(level), minlength=len(Outcome))
+        outcome = self.level_group(level)["outcome"]
+        per = outcome.chunks[0]
+        rows = (stored_chunks(outcome)[:, None] * per + np.arange(per)).reshape(-1)
+        rows = rows[rows < outcome.shape[0]]
+        counts = np.zeros(len(Outcome), np.int64)
+        if len(rows):
+            counts += np.bincount(outcome.oindex[rows].reshape(-1), minlength=len(Outcome))
+        counts[Outcome.NOT_COMPUTED] += self.cells(level) - rows.size * outcome.shape[1]
+        return counts
+
     def rates(self, level: int) -> np.ndarray | None:
         """Success rates (cells,) of a level's cells by key; None without several draws."""
         group = self.root.group if level == 0 else self.level_group(level)
@@ -476,11 +549,45 @@ class MultiscaleMap:
             for chunk in zip(*np.nonzero(self.root.done_chunks()), strict=True):
                 done[self.root.chunk_slices(chunk)] = True
             return done.reshape(-1)
-        group = self.level_group(level)
         size = math.prod(self.factors[level - 1])
-        per_chunk = group["outcome"].chunks[0]
-        flags = group["done"][...].astype(bool)[: group.attrs["chunks"]]
-        return np.repeat(flags, per_chunk * size)[: self.blocks(level) * size]
+        per_chunk = self.level_group(level)["outcome"].chunks[0]
+        return np.repeat(self.done_flags(level), per_chunk * size)[: self.blocks(level) * size]
+
+    def done_flags(self, level: int) -> np.ndarray:
+        """Bool (chunks,): the done flag of each chunk of blocks of a refined level (1 .. depth).
+
+        Only the flags the store holds are read (`stored_chunks`); a flag never written is 0.
+        """
+        group = self.level_group(level)
+        flags = np.zeros(group.attrs["chunks"], bool)
+        stored = stored_chunks(group["done"])
+        stored = stored[stored < len(flags)]
+        if len(stored):
+            flags[stored] = group["done"].oindex[stored].astype(bool)
+        return flags
+
+    def level_counts(self, level: int) -> LevelCounts:
+        """Cells, reachable cells and computed ones of a level, from its done flags.
+
+        The same counts as `done_cells` and `unreachable` over `cell_index` would give, without
+        a value per cell of a refined level: a block's reachable cells follow from its parent's
+        ry index alone, and its chunk's flag says whether it is computed.
+        """
+        if level == 0:
+            done = self.done_cells(0)
+            reach = reachable_ry(self.lattices[0])[self.axis_index(0, _RY)]
+            return LevelCounts(len(done), int(done.sum()), int(reach.sum()), int(reach[done].sum()))
+        f = self.factors[level - 1]
+        size = math.prod(f)
+        per_chunk = self.level_group(level)["outcome"].chunks[0]
+        done = np.repeat(self.done_flags(level), per_chunk)[: self.blocks(level)]
+        # A parent of ry index p has the ry children p f + j (j < f): count those reachable.
+        reach_ry = reachable_ry(self.lattices[level]).reshape(-1, f[_RY]).sum(axis=1)
+        parent_ry = self.axis_index(level - 1, _RY, self.parents(level))
+        reach = reach_ry[parent_ry] * (size // f[_RY])
+        return LevelCounts(
+            self.cells(level), int(done.sum()) * size, int(reach.sum()), int(reach[done].sum())
+        )
 
     def child_tables(self, complete_only: bool = False) -> list[np.ndarray]:
         """Per level `1 .. depth`, int32 over level `l - 1`'s keys: the refining block or -1.
@@ -519,6 +626,26 @@ class MultiscaleMap:
             self._cache["index", level] = index.astype(np.int64)
         return self._cache["index", level]
 
+    def axis_index(self, level: int, axis: int, keys: np.ndarray | None = None) -> np.ndarray:
+        """Int64 indices along one axis, on the level's lattice, of the level's cells by key.
+
+        `cell_index(level)[keys, axis]` without the (cells, 6) index of every cell (2.6 GB at
+        level 2 of the default 6-D grid): each key follows its own parents.
+
+        Args:
+          level: the level.
+          axis: the axis (0 .. 5).
+          keys: cell keys of the level; None takes them all.
+        """
+        keys = np.arange(self.cells(level)) if keys is None else np.asarray(keys, np.int64)
+        if level == 0:
+            return np.unravel_index(keys, self.grid.shape)[axis].astype(np.int64)
+        f = self.factors[level - 1]
+        block, offset = np.divmod(keys, math.prod(f))
+        local = np.unravel_index(offset, f)[axis]
+        parent = self.axis_index(level - 1, axis, self.parents(level)[block])
+        return parent * f[axis] + local
+
     def code_at(self, level: np.ndarray, key: np.ndarray) -> np.ndarray:
         """Codes of cells given by (level, key) pairs (as `descend` returns them)."""
         out = np.zeros(np.shape(key), np.uint8)
@@ -531,9 +658,8 @@ class MultiscaleMap:
     @property
     def complete(self) -> float:
         """Fraction of the stored cells of all levels that are computed."""
-        done = sum(int(self.done_cells(m).sum()) for m in range(self.depth + 1))
-        total = sum(len(self.codes(m)) for m in range(self.depth + 1))
-        return done / total
+        counts = [self.level_counts(m) for m in range(self.depth + 1)]
+        return sum(c.computed for c in counts) / sum(c.cells for c in counts)
 
     def acceptance(self, count_unstable: bool = True, soft: bool = False) -> MultiscaleAcceptance:
         """The map on the device, for `success_probability` (and the factored scorer).

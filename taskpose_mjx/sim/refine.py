@@ -416,7 +416,7 @@ def run_refine(
     deadline = None if stop_after_s is None else start + stop_after_s
     for level in range(1, len(lattices)):
         amap = multiscale.open_multiscale(path)
-        if level > 1 and amap.done_cells(level - 1).mean() < 1.0:
+        if level > 1 and not amap.done_flags(level - 1).all():
             break  # stopped by the deadline: the next level's blocks are not known yet
         if amap.depth < level:  # the level's blocks are not chosen yet
             parents = uncertain_cells(amap, level - 1, factors[level - 1])
@@ -437,23 +437,24 @@ def run_refine(
 def _summary(amap, computed, draws, wall, finest: Lattice) -> RefineSummary:
     levels = []
     for level in range(amap.depth + 1):
-        cells = len(amap.codes(level))
-        done = amap.done_cells(level)
-        reachable = ~multiscale.unreachable(amap.lattices[level], amap.cell_index(level))
+        # Counts from the done flags: a partly computed level 2 of the 6-D grid has 53 M cells.
+        counts = amap.level_counts(level)
         if level < amap.depth:
             uncertain = amap.blocks(level + 1)
+        elif counts.computed == counts.cells:
+            uncertain = len(uncertain_cells(amap, level))
         else:
-            uncertain = len(uncertain_cells(amap, level)) if done.all() else 0
+            uncertain = 0
         levels.append(
             LevelSummary(
                 level=level,
                 blocks=1 if level == 0 else amap.blocks(level),
-                cells=cells,
-                simulated=int(reachable.sum()),
-                simulations=int((reachable & done).sum()) * draws,
+                cells=counts.cells,
+                simulated=counts.reachable,
+                simulations=counts.reachable_computed * draws,
                 computed_now=computed[level] if level < len(computed) else 0,
                 uncertain=int(uncertain),
-                complete=float(done.mean()) if cells else 1.0,
+                complete=counts.computed / counts.cells if counts.cells else 1.0,
             )
         )
     uniform = _reachable_cells(finest) * draws
@@ -472,7 +473,7 @@ def _simulate_level(amap, level, sims, subcell, draws, progress, deadline=None) 
     """Simulates the chunks of blocks of `level` that are not flagged done; returns cells done."""
     name = f"{multiscale.REFINE_GROUP}/{multiscale.level_name(level)}"
     group_arrays = acceptance_map._open_group(amap.path, writable=True)[name]
-    done = group_arrays["done"][...].astype(bool)[: group_arrays.attrs["chunks"]]
+    done = amap.done_flags(level)
     n_blocks = amap.blocks(level)
     size = math.prod(amap.factors[level - 1])
     per_chunk = group_arrays["outcome"].chunks[0]
