@@ -18,6 +18,18 @@ rewritten after each object.
         --impl warp --batch-size 32768 --budget-s 240 --out $OUT/refine_gpu.json
 
 `--tiny --backend native --batch-size 64` runs a small grid natively (the CPU check of the script).
+
+The summary reads counts from the store's done flags and stored chunks, not a value per cell (a
+partly computed level 2 has 53 M cells): seconds and a few hundred MB. The JSON is written before
+it (without the levels) and again after it, also when it is interrupted. `--summarize-only STORE`
+writes the same JSON from an existing store without simulating (its grid and levels are the
+store's): what only the run measured (the device, compile time, the run's wall time) is null unless `--given
+FILE` supplies it, a JSON object of such fields whose names the output lists under `given`, with
+the object's `given_source` saying where they come from (e.g. the call's log):
+
+    JAX_PLATFORMS=cpu python benchmarks/refine_gpu.py --summarize-only /tmp/stores/cracker_box.zarr \
+        --given benchmarks/results/refine_gpu_h100/given.json \
+        --out benchmarks/results/refine_gpu_h100/refine_gpu.json
 """
 
 import _thread
@@ -59,26 +71,29 @@ def store_levels(store: Path, draws: int) -> list[dict]:
     amap = multiscale.open_multiscale(store)
     out = []
     for m in range(amap.depth + 1):
-        done = amap.done_cells(m)
-        reachable = ~multiscale.unreachable(amap.lattices[m], amap.cell_index(m))
+        counts = amap.level_counts(m)
         out.append(
             {
                 "level": m,
                 "step_mm": 1000 * amap.lattices[m].steps[0],
                 "step_deg": math.degrees(amap.lattices[m].steps[5]),
                 "blocks": 1 if m == 0 else amap.blocks(m),
-                "cells": int(len(done)),
-                "complete": float(done.mean()) if len(done) else 1.0,
-                "simulations": int((done & reachable).sum()) * draws,
-                "to_simulate": int(reachable.sum()) * draws,
-                "codes": np.bincount(amap.codes(m), minlength=5).tolist(),
+                "cells": counts.cells,
+                "complete": counts.computed / counts.cells if counts.cells else 1.0,
+                "simulations": counts.reachable_computed * draws,
+                "to_simulate": counts.reachable * draws,
+                "codes": amap.code_counts(m).tolist(),
                 "refined_next": amap.blocks(m + 1) if m < amap.depth else None,
             }
         )
     return out
 
 
-def run_object(name: str, grid: ErrorGrid, args) -> dict:
+def simulate(name: str, grid: ErrorGrid, rcfg: refine.RefineConfig, args, result: dict, write):
+    """Refines one object's store within the budget, recording the run's facts in `result`.
+
+    `write` is called once they are all there, before the (separate) summary.
+    """
     cfg = grasp.default_config(name)
     cfg = dataclasses.replace(
         cfg,
@@ -86,10 +101,11 @@ def run_object(name: str, grid: ErrorGrid, args) -> dict:
             cfg.sim, backend=args.backend, impl=args.impl, batch_size=args.batch_size
         ),
     )
-    rcfg = refine.RefineConfig(enabled=True, levels=args.levels, factor=2)
     store = Path(args.store_dir) / f"{name}.zarr"
-    result = {"object": name, "store": str(store), "budget_s": args.budget_s}
-    before = sum(lv["simulations"] for lv in store_levels(store, 1)) if store.exists() else 0
+    result.update(object=name, store=str(store), budget_s=args.budget_s)
+    result["simulations_before"] = (
+        sum(lv["simulations"] for lv in store_levels(store, 1)) if store.exists() else 0
+    )
     t0 = time.perf_counter()
     sim = grasp.make_simulator(cfg)
     stopped, timer = None, None
@@ -118,35 +134,44 @@ def run_object(name: str, grid: ErrorGrid, args) -> dict:
             stopped = f"interrupted at the budget: {type(e).__name__}"
         finally:
             timer.cancel()
-        wall = time.perf_counter() - t2
+        result["wall_s"] = time.perf_counter() - t2
     finally:
         if timer is not None:
             timer.cancel()
         sim.close()
+    result["stopped"] = stopped
+    write()  # the run's facts on disk before the summary
+
+
+def summarize(store: Path, grid: ErrorGrid, rcfg: refine.RefineConfig, result: dict) -> dict:
+    """Adds the store's levels and the rates and estimates derived from them to `result`."""
     level0 = open_acceptance(store).attrs.get("summary", {})
     levels = store_levels(store, draws=1)
     sims = sum(lv["simulations"] for lv in levels)
+    before = result.get("simulations_before", 0)
     finest = multiscale.level_lattices(grid, rcfg.spec)[-1]
     uniform = int(refine._reachable_cells(finest))
     # This run's cells per second over all its levels (compilation excluded; the work in flight
     # when the budget stopped it is lost), and the level-0 sweep's alone: a uniform sweep's rate.
-    rate = (sims - before) / wall if wall > 0 else float("nan")
+    wall = result.get("wall_s")
+    rate = (sims - before) / wall if wall else None  # None: no wall time (--summarize-only)
     rate0 = level0.get("cells_per_s") or float("nan")
-    refined_s = wall - (level0.get("wall_s") or 0.0)
+    steps = result.get("steps_per_cell")
+    refined_s = wall - (level0.get("wall_s") or 0.0) if wall else None
     refined = sum(lv["simulations"] for lv in levels[1:])
     result.update(
-        wall_s=wall,
-        stopped=stopped or ("budget" if any(lv["complete"] < 1 for lv in levels) else None),
+        stopped=result.get("stopped")
+        or ("budget" if any(lv["complete"] < 1 for lv in levels) else None),
         levels=levels,
         level0_sweep=level0,
         simulations=sims,
         simulations_this_run=sims - before,
         cells_per_s=rate,
-        env_steps_per_s=rate * result["steps_per_cell"],
+        env_steps_per_s=rate * steps if rate is not None and steps else None,
         level0_cells_per_s=rate0,
-        level0_env_steps_per_s=rate0 * result["steps_per_cell"],
+        level0_env_steps_per_s=rate0 * steps if steps else None,
         refined_wall_s=refined_s,
-        refined_cells_per_s=refined / refined_s if refined and refined_s > 0 else None,
+        refined_cells_per_s=refined / refined_s if refined and refined_s else None,
         uniform_fine_cells=uniform,
         uniform_fine_estimated_s=uniform / rate0,
         level1_uniform_cells=int(multiscale.level_lattices(grid, rcfg.spec)[1].size),
@@ -154,6 +179,48 @@ def run_object(name: str, grid: ErrorGrid, args) -> dict:
         known_cells_estimated_s=sum(lv["to_simulate"] for lv in levels) / rate0,
     )
     return result
+
+
+def summarize_safely(store, grid, rcfg, result: dict) -> dict:
+    """`summarize`, noting in `result` an interruption (Ctrl-C, `timeout -s INT`) instead of it."""
+    try:
+        t = time.perf_counter()
+        summarize(store, grid, rcfg, result)
+        result["summary_s"] = time.perf_counter() - t
+    except KeyboardInterrupt:
+        result["summary_interrupted"] = True
+    return result
+
+
+def stored_facts(store: Path, given: dict) -> dict:
+    """What a run would have recorded, from a store (and `given`) rather than a simulator."""
+    root = open_acceptance(store)
+    level0 = root.attrs.get("summary", {})
+    sim = root.attrs.get("sim", {})
+    result = {
+        "object": root.attrs.get("object", {}).get("name"),
+        "store": str(store),
+        "budget_s": None,
+        "simulations_before": 0,
+        "impl": sim.get("impl") if sim.get("backend") == "mjx" else "native",
+        "sim_device": None,
+        "batch_size": sim.get("batch_size"),
+        # The level-0 sweep stored both rates: their ratio is the steps per cell.
+        "steps_per_cell": round(level0["env_steps_per_s"] / level0["cells_per_s"])
+        if level0.get("cells_per_s")
+        else None,
+        "sim_config": sim,
+        "setup_s": None,
+        "compile_s": None,
+        "wall_s": None,
+        "stopped": None,
+    }
+    result.update({k: v for k, v in given.items() if k not in TOP_LEVEL})
+    return result
+
+
+# Fields of `--given` that belong to the JSON's top level rather than to the object's entry.
+TOP_LEVEL = ("device", "host")
 
 
 def main() -> None:
@@ -167,24 +234,65 @@ def main() -> None:
     p.add_argument("--store-dir", default="maps/refine_gpu")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--tiny", action="store_true")
+    p.add_argument("--summarize-only", type=Path, metavar="STORE", help="no simulator: a store")
+    p.add_argument("--given", type=Path, help="with --summarize-only: a JSON of measured fields")
     args = p.parse_args()
     grid = TINY_GRID if args.tiny else DEFAULT_GRID
+    rcfg = refine.RefineConfig(enabled=True, levels=args.levels, factor=2)
+    given = json.loads(args.given.read_text()) if args.given else {}
     out = {
-        "device": device(),
-        "host": platform.node(),
+        "device": device() if not args.summarize_only else given.get("device"),
+        "host": platform.node() if not args.summarize_only else given.get("host"),
         "versions": versions(),
         "grid": grid.to_attrs(),
         "objects": [],
     }
-    for name in args.objects:
-        out["objects"].append(run_object(name, grid, args))
+
+    def write() -> None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(out, indent=1))  # after each object: nothing lost
-        o = out["objects"][-1]
+        args.out.write_text(json.dumps(out, indent=1))
+
+    if args.summarize_only:
+        store = args.summarize_only
+        amap = multiscale.open_multiscale(store)
+        grid = amap.grid
+        settings = amap.attrs.get("refine", {})
+        rcfg = refine.RefineConfig(
+            enabled=True, levels=settings.get("levels", 0), factor=settings.get("factor", 2)
+        )
+        # The run's versions are the store's; this process only summarised it.
+        out.update(
+            versions=amap.root.attrs.get("versions"),
+            summarized_by=versions(),
+            grid=grid.to_attrs(),
+        )
+        out["objects"].append(stored_facts(store, given))
+        if given:
+            out["objects"][-1]["given"] = sorted(given)
+        summarize_safely(store, grid, rcfg, out["objects"][-1])
+        write()
+        return
+    for name in args.objects:
+        result = {}
+        out["objects"].append(result)
+        try:
+            simulate(name, grid, rcfg, args, result, write)
+        except KeyboardInterrupt:  # before the budget's own stop (e.g. while compiling)
+            result["stopped"] = "interrupted: KeyboardInterrupt outside the refinement's budget"
+            write()
+        if Path(result["store"]).exists():
+            summarize_safely(Path(result["store"]), grid, rcfg, result)
+        write()  # after each object: nothing lost
+        if "levels" not in result:
+            print(f"{name}: interrupted during the summary; {args.out} has the run's facts")
+            break
+        wall, rate = result.get("wall_s"), result["env_steps_per_s"]
         print(
-            f"{name}: {o['simulations']} simulations in {o['wall_s']:.1f} s "
-            f"({o['env_steps_per_s']:.3g} env-steps/s), stopped: {o['stopped']}; "
-            + ", ".join(f"level {lv['level']} {100 * lv['complete']:.0f} %" for lv in o["levels"]),
+            f"{name}: {result['simulations']} simulations in {wall or float('nan'):.1f} s "
+            f"({rate or float('nan'):.3g} env-steps/s), stopped: {result['stopped']}; "
+            + ", ".join(
+                f"level {lv['level']} {100 * lv['complete']:.0f} %" for lv in result["levels"]
+            ),
             flush=True,
         )
 
