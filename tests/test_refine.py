@@ -407,9 +407,10 @@ def test_the_same_bytes_whatever_the_batch_size(tmp_path):
 
 
 def test_counts_from_the_done_flags_are_the_cells_of_a_partly_computed_store(tmp_path, monkeypatch):
-    # Chunks of 16 blocks, so that each level spans many; ry reaches ±90°, so that the children
-    # of its edge cells beyond ±90° are unreachable.
+    # Chunks of 16 blocks, so that each level spans many; uncertain cells looked for 97 at a
+    # time; ry reaches ±90°, so that the children of its edge cells beyond ±90° are unreachable.
     monkeypatch.setattr(refine, "CHUNK_CELLS", 256)
+    monkeypatch.setattr(refine, "UNCERTAIN_BATCH", 97)
     grid = ErrorGrid((0.01, 0.0, 0.01), 0.01, (0.0, np.pi / 2, np.pi), np.pi / 4)
     store = tmp_path / "m.zarr"
     refined(store, grid=grid)
@@ -443,11 +444,16 @@ def test_counts_from_the_done_flags_are_the_cells_of_a_partly_computed_store(tmp
         np.testing.assert_array_equal(
             amap.code_counts(level), np.bincount(ref.codes(level), minlength=5)
         )
-        for axis in range(6):
-            np.testing.assert_array_equal(amap.axis_index(level, axis), index[:, axis])
+        keys = np.random.default_rng(level).permutation(len(index))[: len(index) // 3]
+        np.testing.assert_array_equal(amap.cell_index(level, keys), index[keys])
         s = summary.levels[level]
         assert (s.cells, s.simulated) == (len(reach), reach.sum())
         assert s.simulations == (reach & done).sum() and s.complete == done.mean()
+    # The blocks chosen 97 cells at a time are those all cells at once choose.
+    monkeypatch.setattr(refine, "UNCERTAIN_BATCH", 1 << 30)
+    for level in (0, 1):
+        found = refine.uncertain_cells(ref, level, ref.factors[level])
+        np.testing.assert_array_equal(found, ref.parents(level + 1))
     # The store is what it should be to test this: unreachable cells, a level partly computed,
     # and the chunks missing from the store found by listing it (not by reading every chunk): a
     # flag of 0 is not stored either (zarr drops a chunk of fill values).

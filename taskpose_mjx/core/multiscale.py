@@ -493,8 +493,10 @@ class MultiscaleMap:
         return int(self.level_group(level)["parent"].shape[0])
 
     def parents(self, level: int) -> np.ndarray:
-        """Cell keys at `level - 1` of the blocks of `level`."""
-        return self.level_group(level)["parent"][...]
+        """Cell keys at `level - 1` of the blocks of `level` (written once: read once)."""
+        if ("parents", level) not in self._cache:
+            self._cache["parents", level] = self.level_group(level)["parent"][...]
+        return self._cache["parents", level]
 
     def codes(self, level: int) -> np.ndarray:
         """Outcome codes (cells,) of a level's cells by key (0 where not computed)."""
@@ -575,7 +577,7 @@ class MultiscaleMap:
         """
         if level == 0:
             done = self.done_cells(0)
-            reach = reachable_ry(self.lattices[0])[self.axis_index(0, _RY)]
+            reach = ~unreachable(self.lattices[0], self.cell_index(0))
             return LevelCounts(len(done), int(done.sum()), int(reach.sum()), int(reach[done].sum()))
         f = self.factors[level - 1]
         size = math.prod(f)
@@ -583,7 +585,7 @@ class MultiscaleMap:
         done = np.repeat(self.done_flags(level), per_chunk)[: self.blocks(level)]
         # A parent of ry index p has the ry children p f + j (j < f): count those reachable.
         reach_ry = reachable_ry(self.lattices[level]).reshape(-1, f[_RY]).sum(axis=1)
-        parent_ry = self.axis_index(level - 1, _RY, self.parents(level))
+        parent_ry = self.cell_index(level - 1, self.parents(level))[:, _RY]
         reach = reach_ry[parent_ry] * (size // f[_RY])
         return LevelCounts(
             self.cells(level), int(done.sum()) * size, int(reach.sum()), int(reach[done].sum())
@@ -613,8 +615,23 @@ class MultiscaleMap:
             self._cache[key] = tables
         return self._cache[key]
 
-    def cell_index(self, level: int) -> np.ndarray:
-        """Per-axis indices (cells, 6) on the level's lattice of the level's cells by key."""
+    def cell_index(self, level: int, keys: np.ndarray | None = None) -> np.ndarray:
+        """Int64 per-axis indices (cells, 6) on the level's lattice of the level's cells by key.
+
+        Args:
+          level: the level.
+          keys: the cells' keys; None takes every cell and keeps the result (2.6 GB at level 2
+            of the default 6-D grid, where a batch of keys, each following its own parents,
+            bounds the memory).
+        """
+        if keys is not None:
+            keys = np.asarray(keys, np.int64)
+            if level == 0:
+                return np.stack(np.unravel_index(keys, self.grid.shape), -1).astype(np.int64)
+            f = self.factors[level - 1]
+            block, offset = np.divmod(keys, math.prod(f))
+            local = np.stack(np.unravel_index(offset, f), -1)
+            return self.cell_index(level - 1, self.parents(level)[block]) * np.asarray(f) + local
         if ("index", level) not in self._cache:
             if level == 0:
                 index = np.stack(np.unravel_index(np.arange(self.grid.size), self.grid.shape), -1)
@@ -625,26 +642,6 @@ class MultiscaleMap:
                 index = (parent[:, None, :] * np.asarray(f) + local[None]).reshape(-1, 6)
             self._cache["index", level] = index.astype(np.int64)
         return self._cache["index", level]
-
-    def axis_index(self, level: int, axis: int, keys: np.ndarray | None = None) -> np.ndarray:
-        """Int64 indices along one axis, on the level's lattice, of the level's cells by key.
-
-        `cell_index(level)[keys, axis]` without the (cells, 6) index of every cell (2.6 GB at
-        level 2 of the default 6-D grid): each key follows its own parents.
-
-        Args:
-          level: the level.
-          axis: the axis (0 .. 5).
-          keys: cell keys of the level; None takes them all.
-        """
-        keys = np.arange(self.cells(level)) if keys is None else np.asarray(keys, np.int64)
-        if level == 0:
-            return np.unravel_index(keys, self.grid.shape)[axis].astype(np.int64)
-        f = self.factors[level - 1]
-        block, offset = np.divmod(keys, math.prod(f))
-        local = np.unravel_index(offset, f)[axis]
-        parent = self.axis_index(level - 1, axis, self.parents(level)[block])
-        return parent * f[axis] + local
 
     def code_at(self, level: np.ndarray, key: np.ndarray) -> np.ndarray:
         """Codes of cells given by (level, key) pairs (as `descend` returns them)."""

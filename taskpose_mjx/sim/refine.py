@@ -48,6 +48,9 @@ from taskpose_mjx.sim.boundary import Simulator, pad
 # Cells per chunk of blocks at a refined level; a function of the block shape only, so that a
 # resumed run with another batch size writes the same chunks.
 CHUNK_CELLS = 1024
+# Cells examined at a time when looking for uncertain cells: bounds the memory of a level of
+# 53 M cells (the default 6-D grid's level 2) to a few hundred MB.
+UNCERTAIN_BATCH = 1 << 21
 _RY = 4
 
 
@@ -316,29 +319,33 @@ def uncertain_cells(
     lattice = amap.lattices[level]
     codes = amap.codes(level)
     rates = amap.rates(level)
-    index = amap.cell_index(level)
-    uncertain = np.zeros(len(codes), bool)
-    if rates is not None:
-        uncertain |= (rates > 0) & (rates < 1)
-    for axis in range(6):
-        k = lattice.shape[axis]
-        if k == 1 or (factors is not None and factors[axis] == 1):
-            continue
-        for step in (-1, 1):
-            other = index.copy()
-            other[:, axis] += step
-            if lattice.periodic[axis]:
-                other[:, axis] %= k
-                valid = np.ones(len(other), bool)
-            else:
-                valid = (other[:, axis] >= 0) & (other[:, axis] < k)
-                other[:, axis] = np.clip(other[:, axis], 0, k - 1)
-            at, key = multiscale.descend(
-                amap.grid.shape, amap.factors, amap.child_tables(), other, level, np
-            )
-            neighbour = amap.code_at(at, key)
-            uncertain |= valid & (neighbour != codes)
-    return np.flatnonzero(uncertain).astype(np.int64)
+    tables = amap.child_tables()
+    found = []
+    for start in range(0, len(codes), UNCERTAIN_BATCH):
+        keys = np.arange(start, min(start + UNCERTAIN_BATCH, len(codes)), dtype=np.int64)
+        index = amap.cell_index(level, keys)
+        uncertain = np.zeros(len(keys), bool)
+        if rates is not None:
+            uncertain |= (rates[keys] > 0) & (rates[keys] < 1)
+        for axis in range(6):
+            k = lattice.shape[axis]
+            if k == 1 or (factors is not None and factors[axis] == 1):
+                continue
+            for step in (-1, 1):
+                other = index.copy()
+                other[:, axis] += step
+                if lattice.periodic[axis]:
+                    other[:, axis] %= k
+                    valid = np.ones(len(other), bool)
+                else:
+                    valid = (other[:, axis] >= 0) & (other[:, axis] < k)
+                    other[:, axis] = np.clip(other[:, axis], 0, k - 1)
+                at, key = multiscale.descend(
+                    amap.grid.shape, amap.factors, tables, other, level, np
+                )
+                uncertain |= valid & (amap.code_at(at, key) != codes[keys])
+        found.append(keys[uncertain])
+    return np.concatenate(found) if found else np.zeros(0, np.int64)
 
 
 def _write_level(path: Path, level: int, parents: np.ndarray, block, rate: bool) -> None:
@@ -478,12 +485,9 @@ def _simulate_level(amap, level, sims, subcell, draws, progress, deadline=None) 
     size = math.prod(amap.factors[level - 1])
     per_chunk = group_arrays["outcome"].chunks[0]
     lattice = amap.lattices[level]
-    index = amap.cell_index(level)
-    parents = np.repeat(group_arrays["parent"][...], size)
-    parent_codes = amap.codes(level - 1)[parents]
+    parents = amap.parents(level)  # a cell's parent: parents[key // size]
+    parent_codes = amap.codes(level - 1)
     parent_rates = amap.rates(level - 1)
-    if parent_rates is not None:
-        parent_rates = parent_rates[parents]
     todo = [c for c in range(len(done)) if not done[c]]
     cells_left = sum(min(per_chunk, n_blocks - c * per_chunk) * size for c in todo)
     batch_size = int(sims[0].batch_size)
@@ -503,12 +507,13 @@ def _simulate_level(amap, level, sims, subcell, draws, progress, deadline=None) 
     def dispatch(group: list[int]):
         # Several chunks per device call when a batch holds more cells than a chunk (a GPU).
         keys = np.concatenate([np.arange(*bounds(c)) for c in group])
-        skip = multiscale.unreachable(lattice, index[keys])
+        index = amap.cell_index(level, keys)
+        skip = multiscale.unreachable(lattice, index)
         run = keys[~skip]
         if subcell is None:
-            inside = [lattice.centres(index[run])]
+            inside = [lattice.centres(index[~skip])]
         else:
-            inside = list(subcell.at(run, index[run]))
+            inside = list(subcell.at(run, index[~skip]))
         thunks = []
         for errors in inside:
             padded = pad(errors, batch_size) if len(run) else np.zeros((0, 6))
@@ -532,9 +537,10 @@ def _simulate_level(amap, level, sims, subcell, draws, progress, deadline=None) 
         outcome[~skip] = codes[0] if draws == 1 else sweep.majority_code(codes)
         rate[~skip] = np.isin(codes, SUCCEEDED).mean(0) if n_run else 0.0
         # Unreachable children (ry beyond pi/2) take their parent's outcome.
-        outcome[skip] = parent_codes[keys][skip]
+        parent = parents[keys[skip] // size]
+        outcome[skip] = parent_codes[parent]
         if parent_rates is not None:
-            rate[skip] = parent_rates[keys][skip]
+            rate[skip] = parent_rates[parent]
         offset = 0
         for chunk in group:  # each chunk's codes, then its flag
             lo, hi = bounds(chunk)
