@@ -48,6 +48,9 @@ from taskpose_mjx.sim.boundary import Simulator, pad
 # Cells per chunk of blocks at a refined level; a function of the block shape only, so that a
 # resumed run with another batch size writes the same chunks.
 CHUNK_CELLS = 1024
+# Cells examined at a time when looking for uncertain cells: bounds the memory of a level of
+# 53 M cells (the default 6-D grid's level 2) to a few hundred MB.
+UNCERTAIN_BATCH = 1 << 21
 _RY = 4
 
 
@@ -316,29 +319,33 @@ def uncertain_cells(
     lattice = amap.lattices[level]
     codes = amap.codes(level)
     rates = amap.rates(level)
-    index = amap.cell_index(level)
-    uncertain = np.zeros(len(codes), bool)
-    if rates is not None:
-        uncertain |= (rates > 0) & (rates < 1)
-    for axis in range(6):
-        k = lattice.shape[axis]
-        if k == 1 or (factors is not None and factors[axis] == 1):
-            continue
-        for step in (-1, 1):
-            other = index.copy()
-            other[:, axis] += step
-            if lattice.periodic[axis]:
-                other[:, axis] %= k
-                valid = np.ones(len(other), bool)
-            else:
-                valid = (other[:, axis] >= 0) & (other[:, axis] < k)
-                other[:, axis] = np.clip(other[:, axis], 0, k - 1)
-            at, key = multiscale.descend(
-                amap.grid.shape, amap.factors, amap.child_tables(), other, level, np
-            )
-            neighbour = amap.code_at(at, key)
-            uncertain |= valid & (neighbour != codes)
-    return np.flatnonzero(uncertain).astype(np.int64)
+    tables = amap.child_tables()
+    found = []
+    for start in range(0, len(codes), UNCERTAIN_BATCH):
+        keys = np.arange(start, min(start + UNCERTAIN_BATCH, len(codes)), dtype=np.int64)
+        index = amap.cell_index(level, keys)
+        uncertain = np.zeros(len(keys), bool)
+        if rates is not None:
+            uncertain |= (rates[keys] > 0) & (rates[keys] < 1)
+        for axis in range(6):
+            k = lattice.shape[axis]
+            if k == 1 or (factors is not None and factors[axis] == 1):
+                continue
+            for step in (-1, 1):
+                other = index.copy()
+                other[:, axis] += step
+                if lattice.periodic[axis]:
+                    other[:, axis] %= k
+                    valid = np.ones(len(other), bool)
+                else:
+                    valid = (other[:, axis] >= 0) & (other[:, axis] < k)
+                    other[:, axis] = np.clip(other[:, axis], 0, k - 1)
+                at, key = multiscale.descend(
+                    amap.grid.shape, amap.factors, tables, other, level, np
+                )
+                uncertain |= valid & (amap.code_at(at, key) != codes[keys])
+        found.append(keys[uncertain])
+    return np.concatenate(found) if found else np.zeros(0, np.int64)
 
 
 def _write_level(path: Path, level: int, parents: np.ndarray, block, rate: bool) -> None:
@@ -416,7 +423,7 @@ def run_refine(
     deadline = None if stop_after_s is None else start + stop_after_s
     for level in range(1, len(lattices)):
         amap = multiscale.open_multiscale(path)
-        if level > 1 and amap.done_cells(level - 1).mean() < 1.0:
+        if level > 1 and not amap.done_flags(level - 1).all():
             break  # stopped by the deadline: the next level's blocks are not known yet
         if amap.depth < level:  # the level's blocks are not chosen yet
             parents = uncertain_cells(amap, level - 1, factors[level - 1])
@@ -437,23 +444,24 @@ def run_refine(
 def _summary(amap, computed, draws, wall, finest: Lattice) -> RefineSummary:
     levels = []
     for level in range(amap.depth + 1):
-        cells = len(amap.codes(level))
-        done = amap.done_cells(level)
-        reachable = ~multiscale.unreachable(amap.lattices[level], amap.cell_index(level))
+        # Counts from the done flags: a partly computed level 2 of the 6-D grid has 53 M cells.
+        counts = amap.level_counts(level)
         if level < amap.depth:
             uncertain = amap.blocks(level + 1)
+        elif counts.computed == counts.cells:
+            uncertain = len(uncertain_cells(amap, level))
         else:
-            uncertain = len(uncertain_cells(amap, level)) if done.all() else 0
+            uncertain = 0
         levels.append(
             LevelSummary(
                 level=level,
                 blocks=1 if level == 0 else amap.blocks(level),
-                cells=cells,
-                simulated=int(reachable.sum()),
-                simulations=int((reachable & done).sum()) * draws,
+                cells=counts.cells,
+                simulated=counts.reachable,
+                simulations=counts.reachable_computed * draws,
                 computed_now=computed[level] if level < len(computed) else 0,
                 uncertain=int(uncertain),
-                complete=float(done.mean()) if cells else 1.0,
+                complete=counts.computed / counts.cells if counts.cells else 1.0,
             )
         )
     uniform = _reachable_cells(finest) * draws
@@ -472,17 +480,14 @@ def _simulate_level(amap, level, sims, subcell, draws, progress, deadline=None) 
     """Simulates the chunks of blocks of `level` that are not flagged done; returns cells done."""
     name = f"{multiscale.REFINE_GROUP}/{multiscale.level_name(level)}"
     group_arrays = acceptance_map._open_group(amap.path, writable=True)[name]
-    done = group_arrays["done"][...].astype(bool)[: group_arrays.attrs["chunks"]]
+    done = amap.done_flags(level)
     n_blocks = amap.blocks(level)
     size = math.prod(amap.factors[level - 1])
     per_chunk = group_arrays["outcome"].chunks[0]
     lattice = amap.lattices[level]
-    index = amap.cell_index(level)
-    parents = np.repeat(group_arrays["parent"][...], size)
-    parent_codes = amap.codes(level - 1)[parents]
+    parents = amap.parents(level)  # a cell's parent: parents[key // size]
+    parent_codes = amap.codes(level - 1)
     parent_rates = amap.rates(level - 1)
-    if parent_rates is not None:
-        parent_rates = parent_rates[parents]
     todo = [c for c in range(len(done)) if not done[c]]
     cells_left = sum(min(per_chunk, n_blocks - c * per_chunk) * size for c in todo)
     batch_size = int(sims[0].batch_size)
@@ -502,12 +507,13 @@ def _simulate_level(amap, level, sims, subcell, draws, progress, deadline=None) 
     def dispatch(group: list[int]):
         # Several chunks per device call when a batch holds more cells than a chunk (a GPU).
         keys = np.concatenate([np.arange(*bounds(c)) for c in group])
-        skip = multiscale.unreachable(lattice, index[keys])
+        index = amap.cell_index(level, keys)
+        skip = multiscale.unreachable(lattice, index)
         run = keys[~skip]
         if subcell is None:
-            inside = [lattice.centres(index[run])]
+            inside = [lattice.centres(index[~skip])]
         else:
-            inside = list(subcell.at(run, index[run]))
+            inside = list(subcell.at(run, index[~skip]))
         thunks = []
         for errors in inside:
             padded = pad(errors, batch_size) if len(run) else np.zeros((0, 6))
@@ -531,9 +537,10 @@ def _simulate_level(amap, level, sims, subcell, draws, progress, deadline=None) 
         outcome[~skip] = codes[0] if draws == 1 else sweep.majority_code(codes)
         rate[~skip] = np.isin(codes, SUCCEEDED).mean(0) if n_run else 0.0
         # Unreachable children (ry beyond pi/2) take their parent's outcome.
-        outcome[skip] = parent_codes[keys][skip]
+        parent = parents[keys[skip] // size]
+        outcome[skip] = parent_codes[parent]
         if parent_rates is not None:
-            rate[skip] = parent_rates[keys][skip]
+            rate[skip] = parent_rates[parent]
         offset = 0
         for chunk in group:  # each chunk's codes, then its flag
             lo, hi = bounds(chunk)
