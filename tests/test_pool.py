@@ -2,6 +2,7 @@
 
 import concurrent.futures
 import multiprocessing
+import subprocess
 import sys
 from pathlib import Path
 
@@ -50,3 +51,20 @@ def test_every_worker_is_running_before_the_first_dispatch():
 def test_a_worker_whose_init_fails_is_reported_when_the_pool_starts():
     with pytest.raises(concurrent.futures.process.BrokenProcessPool):
         make_pool(workers=2, fail=True)
+
+
+def test_a_process_ending_by_os_exit_after_the_pool_started_reports_no_leaked_semaphore():
+    # The CLI ends by os._exit after Ctrl-C; a semaphore still registered then is reported by
+    # multiprocessing's resource tracker as leaked, on stderr, after the CLI's last line.
+    code = """
+import os, sys
+sys.path.insert(0, sys.argv[1])
+from test_pool import make_pool
+pool = make_pool(workers=2)
+pool.close()
+os._exit(0)
+"""
+    here = str(Path(__file__).parent)
+    proc = subprocess.run([sys.executable, "-c", code, here], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "leaked" not in proc.stderr, proc.stderr

@@ -337,20 +337,22 @@ def _sharded(
 
 
 _WORKER_STATE: Any = None  # what `init` built in this pool process
-_WORKER_BARRIER: Any = None  # the pool's start barrier, shared by all its workers
+_WORKER_BARRIER: Any = None  # the pool's start barrier, until every worker has started
 
 
-def _start_worker(init: Callable[..., Any], args: tuple, barrier: Any) -> None:
+def _start_worker(init: Callable[..., Any], args: tuple, starting: list) -> None:
     global _WORKER_STATE, _WORKER_BARRIER
     # Ctrl-C reaches the whole process group; the parent handles it (saves, reports, closes the
     # pool), a worker dying of it would only add a traceback per worker.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _WORKER_BARRIER = barrier
+    _WORKER_BARRIER = starting[0]
     _WORKER_STATE = init(*args)
 
 
 def _wait_for_all_workers() -> None:
+    global _WORKER_BARRIER
     _WORKER_BARRIER.wait()
+    _WORKER_BARRIER = None
 
 
 def _run_chunk(run: Callable[[Any, tuple], np.ndarray], chunk: tuple) -> np.ndarray:
@@ -396,12 +398,15 @@ class PoolSimulator(_Batches):
         self._prepare = prepare if prepare is not None else (lambda errors: (errors,))
         # spawn, not fork: the parent may have JAX's threads running.
         context = multiprocessing.get_context("spawn")
-        barrier = context.Barrier(self.workers)
+        # The start barrier travels in a list that the pool keeps, so that it can be let go once
+        # every worker has read it: its semaphores are unlinked then, not reported as leaked when
+        # the process ends by os._exit (the CLI after Ctrl-C).
+        starting = [context.Barrier(self.workers)]
         self._pool = concurrent.futures.ProcessPoolExecutor(
             self.workers,
             mp_context=context,
             initializer=_start_worker,
-            initargs=(init, tuple(init_args), barrier),
+            initargs=(init, tuple(init_args), starting),
         )
         # The executor starts a worker only when a submit finds none idle, and each start blocks
         # until the child has read its init arguments (a mesh's hulls: 0.6 MB). Left to start on
@@ -412,9 +417,11 @@ class PoolSimulator(_Batches):
             for f in [self._pool.submit(_wait_for_all_workers) for _ in range(self.workers)]:
                 f.result()
         except BaseException:
-            barrier.abort()
+            starting[0].abort()
             self._pool.shutdown(cancel_futures=True)
             raise
+        finally:
+            starting.clear()
 
     def dispatch(self, errors: np.ndarray) -> Thunk:
         """Starts (batch_size, 6) errors on the pool; the thunk blocks and gives uint8 codes."""
