@@ -149,8 +149,9 @@ def summarize(store: Path, grid: ErrorGrid, rcfg: refine.RefineConfig, result: d
     levels = store_levels(store, draws=1)
     sims = sum(lv["simulations"] for lv in levels)
     before = result.get("simulations_before", 0)
-    finest = multiscale.level_lattices(grid, rcfg.spec)[-1]
-    uniform = int(refine._reachable_cells(finest))
+    lattices = multiscale.level_lattices(grid, rcfg.spec)
+    uniform = int(refine._reachable_cells(lattices[-1]))
+    known = sum(lv["to_simulate"] for lv in levels)
     # This run's cells per second over all its levels (compilation excluded; the work in flight
     # when the budget stopped it is lost), and the level-0 sweep's alone: a uniform sweep's rate.
     wall = result.get("wall_s")
@@ -174,9 +175,9 @@ def summarize(store: Path, grid: ErrorGrid, rcfg: refine.RefineConfig, result: d
         refined_cells_per_s=refined / refined_s if refined and refined_s else None,
         uniform_fine_cells=uniform,
         uniform_fine_estimated_s=uniform / rate0,
-        level1_uniform_cells=int(multiscale.level_lattices(grid, rcfg.spec)[1].size),
-        known_cells_to_simulate=sum(lv["to_simulate"] for lv in levels),
-        known_cells_estimated_s=sum(lv["to_simulate"] for lv in levels) / rate0,
+        level1_uniform_cells=int(lattices[1].size),
+        known_cells_to_simulate=known,
+        known_cells_estimated_s=known / rate0,
     )
     return result
 
@@ -190,6 +191,10 @@ def summarize_safely(store, grid, rcfg, result: dict) -> dict:
     except KeyboardInterrupt:
         result["summary_interrupted"] = True
     return result
+
+
+# Fields of `--given` that belong to the JSON's top level rather than to the object's entry.
+TOP_LEVEL = ("device", "host")
 
 
 def stored_facts(store: Path, given: dict) -> dict:
@@ -217,10 +222,6 @@ def stored_facts(store: Path, given: dict) -> dict:
     }
     result.update({k: v for k, v in given.items() if k not in TOP_LEVEL})
     return result
-
-
-# Fields of `--given` that belong to the JSON's top level rather than to the object's entry.
-TOP_LEVEL = ("device", "host")
 
 
 def main() -> None:
