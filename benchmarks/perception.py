@@ -30,10 +30,11 @@ import jax
 
 from taskpose_mjx.core.grid import ErrorGrid
 from taskpose_mjx.evaluation.experiments import grasp_perception as ex
+from taskpose_mjx.evaluation.experiments.grasp import CPU_GRID
 from taskpose_mjx.sim.scenes.grasp import SimConfig
 
 GRIDS = {
-    "cpu": ex.CPU_GRID,
+    "cpu": CPU_GRID,
     "reduced": ex.REDUCED_GRID,
     "tiny": ErrorGrid((0.01, 0.0, 0.0), 0.01, (0.0, 0.0, 0.0), 0.1),
 }

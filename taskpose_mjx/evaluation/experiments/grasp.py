@@ -41,6 +41,8 @@ from taskpose_mjx.sim.tasks import grasp
 # The seed paper's Table I (100 trials per method): successes (unstable), failures.
 PAPER = {"Ours": (91, 19, 6), "GU": (75, 21, 16), "VC": (72, 24, 28), "BE": (58, 14, 42)}
 _R10 = math.radians(10.0)
+# The CPU grid (24,300 cells): the synthetic mode's maps, and the perception run's full-size ones.
+CPU_GRID = ErrorGrid((0.02, 0.02, 0.01), 0.01, (_R10, _R10, math.pi), _R10)
 # The true errors to 9 digits, so that `results/derive.py` finds each execution's cell in the map.
 TRIAL_COLUMNS = ("method", "object", "trial", "occlusion", "view", "code", "scores", "true_error")
 
@@ -72,7 +74,7 @@ class ExperimentConfig:
     seed: int = 0
     trial: trials.TrialConfig = trials.TrialConfig()
     policy: policies.PolicyConfig = policies.PolicyConfig()
-    grid: ErrorGrid = ErrorGrid((0.02, 0.02, 0.01), 0.01, (_R10, _R10, math.pi), _R10)
+    grid: ErrorGrid = CPU_GRID
     sim: SimConfig = SimConfig(backend="native", batch_size=512)
     refine: RefineConfig = RefineConfig()
     maps_dir: str = "maps/grasp_cpu"

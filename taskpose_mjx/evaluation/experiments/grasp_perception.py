@@ -60,13 +60,12 @@ from taskpose_mjx.sim.tasks import grasp
 # The seed paper's Table I (100 trials per method): successes (unstable), failures.
 PAPER = {"Ours": (91, 19, 6), "GU": (75, 21, 16), "VC": (72, 24, 28), "BE": (58, 14, 42)}
 BASE_METHODS = ("Ours", "GU", "VC", "BE")
-_R10 = math.radians(10.0)
 _R20 = math.radians(20.0)
 # The maps' grids. The default is the reduced one (4,050 cells per object: tz fixed, 20° rotation
 # steps), so that the default run's whole CPU time, maps included, stays well under an hour on two
-# cores; the CPU grid (24,300 cells, the synthetic mode's default) costs six times as much per map.
+# cores; the CPU grid (`grasp.CPU_GRID`, 24,300 cells, the synthetic mode's) costs six times as
+# much per map.
 REDUCED_GRID = ErrorGrid((0.02, 0.02, 0.0), 0.01, (_R20, _R20, math.pi), _R20)
-CPU_GRID = ErrorGrid((0.02, 0.02, 0.01), 0.01, (_R10, _R10, math.pi), _R10)
 TABLE_COLUMNS = (
     "method",
     "thresholds",
@@ -165,7 +164,7 @@ class ExperimentConfig:
       count_unstable: whether the map counts unstable successes as accepted.
       tune_max_failure_rate: the tuned threshold of a method gives the most successes on the
         tuning seeds with at most this many failures per trial.
-      grid: the maps' error grid (`REDUCED_GRID` by default; the full run may use `CPU_GRID`).
+      grid: the maps' error grid (`REDUCED_GRID` by default; the full run may use `grasp.CPU_GRID`).
       sim: how grasps are simulated (sweeps and executions).
       world: where the grasps are executed.
       maps_dir: maps are cached at `maps_dir/<object>.zarr`.
