@@ -251,6 +251,9 @@ def cli_sweep(name: str, ycb: Path | None, grid: str, store: Path, extra: list[s
             (ln for ln in proc.stderr.splitlines() if ln.startswith("taskpose-sweep: ")), None
         ),
         "stdout": proc.stdout.strip()[-2000:],
+        # What a user sees: the summary line on stdout, the start line and the bar on stderr.
+        "stdout_lines": len(proc.stdout.splitlines()),
+        "stderr_lines": len(proc.stderr.splitlines()),
     }
     if proc.returncode != 0:
         out["stderr_tail"] = proc.stderr[-4000:]

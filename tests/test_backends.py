@@ -138,3 +138,23 @@ def test_jax_probing_is_filtered_and_real_warnings_kept():
     assert "An NVIDIA GPU may be present" in out.stderr
     loud = _run(code.replace("quiet.silence_jax_probing()", "pass"))
     assert "Unable to initialize backend 'tpu'" in loud.stderr  # the filter is what removes it
+
+
+def test_warp_module_load_lines_are_off_and_its_warnings_kept(monkeypatch):
+    import types
+
+    from taskpose_mjx.sim import quiet
+
+    # A stand-in for warp (not installed without a GPU): its logger's levels and threshold.
+    warp = types.SimpleNamespace(
+        LOG_DEBUG=10, LOG_INFO=20, LOG_WARNING=30, LOG_ERROR=40,
+        config=types.SimpleNamespace(log_level=20),
+    )  # fmt: skip
+    monkeypatch.setitem(sys.modules, "warp", warp)
+    quiet.quiet_warp()
+    assert warp.config.log_level == warp.LOG_WARNING  # INFO (the module load lines) off
+    warp.config.log_level = warp.LOG_ERROR  # a caller who asked for less keeps it
+    quiet.quiet_warp()
+    assert warp.config.log_level == warp.LOG_ERROR
+    monkeypatch.delitem(sys.modules, "warp")
+    quiet.quiet_warp()  # without warp: nothing to do, no error

@@ -6,6 +6,11 @@ an NVIDIA GPU); JAX logs "Unable to initialize backend 'tpu'" while probing for 
 says anything a user can act on. `import_mjx` drops exactly those lines and passes every other
 line MJX prints (e.g. warp installed but failing to load) on to stderr; `silence_jax_probing`
 filters JAX's probing messages for backends that are not installed, and nothing else.
+
+Where warp is installed, it logs at its INFO level a line per kernel module loaded ("Module ...
+load on device 'cuda:0' took 0.66 ms (cached)"): about a hundred lines on stdout at the start of
+every MJX warp sweep. `import_mjx` raises warp's log threshold to its WARNING level, so its
+warnings and errors still show.
 """
 
 import contextlib
@@ -52,4 +57,16 @@ def import_mjx() -> ModuleType:
         for line in captured.getvalue().splitlines():
             if line.strip() and not _MISSING_WARP.match(line.strip()):
                 print(line, file=sys.stderr)
+    quiet_warp()
     return mjx
+
+
+def quiet_warp() -> None:
+    """Warp's per-module load lines off, its warnings and errors kept (no-op without warp).
+
+    Only raises the threshold: a caller who asked warp for less (WARNING or ERROR) keeps it.
+    """
+    warp = sys.modules.get("warp")
+    if warp is None:
+        return
+    warp.config.log_level = max(warp.config.log_level, warp.LOG_WARNING)
