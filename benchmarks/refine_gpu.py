@@ -47,7 +47,8 @@ import numpy as np
 from taskpose_mjx.core import multiscale
 from taskpose_mjx.core.acceptance_map import open_acceptance, versions
 from taskpose_mjx.core.grid import ErrorGrid
-from taskpose_mjx.sim import refine, sweep
+from taskpose_mjx.outcomes import SUCCEEDED
+from taskpose_mjx.sim import boundary, refine, sweep
 from taskpose_mjx.sim.tasks import grasp
 
 DEFAULT_GRID = ErrorGrid(
@@ -135,12 +136,74 @@ def simulate(name: str, grid: ErrorGrid, rcfg: refine.RefineConfig, args, result
         finally:
             timer.cancel()
         result["wall_s"] = time.perf_counter() - t2
+        if args.check_cells and stopped is None:
+            t3 = time.perf_counter()
+            result["check"] = check_sample(store, sim, args.check_cells, args.check_seed, args.out)
+            result["check"]["wall_s"] = time.perf_counter() - t3
     finally:
         if timer is not None:
             timer.cancel()
         sim.close()
     result["stopped"] = stopped
     write()  # the run's facts on disk before the summary
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """The Wilson score interval (95 %) of a proportion k / n."""
+    p, d = k / n, 1 + z * z / n
+    mid, half = (p + z * z / (2 * n)) / d, z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return mid - half, mid + half
+
+
+def check_sample(store: Path, sim, n: int, seed: int, out: Path) -> dict:
+    """The map's labels against the simulator's at the centres of n random finest cells.
+
+    A uniform fine map is out of reach (2.7 G cells at 2.5 mm and 3.75 degrees); a uniform random
+    sample of its reachable cells, simulated at their centres as a brute force would, estimates
+    how many of its labels the adaptive map has, per depth (level 0 alone, levels 0-1, ...). The
+    sample's cells and codes are saved beside `out` (`*.check.npz`).
+    """
+    amap = multiscale.open_multiscale(store)
+    fine = amap.lattices[-1]
+    rng = np.random.default_rng(seed)
+    reach = multiscale.reachable_ry(fine)
+    index = np.zeros((0, 6), np.int64)
+    while len(index) < n:  # uniform over the reachable cells: draw, drop the unreachable ry
+        draw = np.stack([rng.integers(0, k, 2 * n) for k in fine.shape], axis=-1)
+        index = np.concatenate([index, draw[reach[draw[:, 4]]]])[:n]
+    truth = boundary.run_batches(sim, fine.centres(index))
+    np.savez_compressed(out.with_suffix(".check.npz"), index=index.astype(np.int16), truth=truth)
+    accepted = np.isin(truth, SUCCEEDED)
+    tables = amap.child_tables()
+    depths = []
+    for d in range(amap.depth + 1):
+        # The sample's cells on level d's lattice: divided by the children of the levels above.
+        scale = [math.prod(f[a] for f in amap.factors[d:]) for a in range(6)]
+        at, key = multiscale.descend(
+            amap.grid.shape, amap.factors[:d], tables[:d], index // np.array(scale), d, np
+        )
+        codes = amap.code_at(at, key)
+        same, same_acc = (
+            int((codes == truth).sum()),
+            int((np.isin(codes, SUCCEEDED) == accepted).sum()),
+        )
+        depths.append(
+            {
+                "levels": f"0-{d}" if d else "0",
+                "codes_agree": same / n,
+                "codes_agree_95": wilson(same, n),
+                "acceptance_agrees": same_acc / n,
+                "acceptance_agrees_95": wilson(same_acc, n),
+                "not_computed": int((codes == 0).sum()),
+            }
+        )
+    return {
+        "cells": n,
+        "seed": seed,
+        "lattice_shape": list(fine.shape),
+        "truth_codes": np.bincount(truth, minlength=5).tolist(),
+        "depths": depths,
+    }
 
 
 def summarize(store: Path, grid: ErrorGrid, rcfg: refine.RefineConfig, result: dict) -> dict:
@@ -235,11 +298,23 @@ def main() -> None:
     p.add_argument("--store-dir", default="maps/refine_gpu")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--tiny", action="store_true")
+    p.add_argument("--t-target-mm", type=float, default=0.0, help="refine.t_target, in mm")
+    p.add_argument("--r-target-deg", type=float, default=0.0, help="refine.r_target, in degrees")
+    p.add_argument(
+        "--check-cells", type=int, default=0, help="random finest cells simulated once complete"
+    )
+    p.add_argument("--check-seed", type=int, default=0)
     p.add_argument("--summarize-only", type=Path, metavar="STORE", help="no simulator: a store")
     p.add_argument("--given", type=Path, help="with --summarize-only: a JSON of measured fields")
     args = p.parse_args()
     grid = TINY_GRID if args.tiny else DEFAULT_GRID
-    rcfg = refine.RefineConfig(enabled=True, levels=args.levels, factor=2)
+    rcfg = refine.RefineConfig(
+        enabled=True,
+        levels=args.levels,
+        factor=2,
+        t_target=args.t_target_mm / 1000,
+        r_target=math.radians(args.r_target_deg),
+    )
     given = json.loads(args.given.read_text()) if args.given else {}
     out = {
         "device": device() if not args.summarize_only else given.get("device"),
@@ -259,7 +334,11 @@ def main() -> None:
         grid = amap.grid
         settings = amap.attrs.get("refine", {})
         rcfg = refine.RefineConfig(
-            enabled=True, levels=settings.get("levels", 0), factor=settings.get("factor", 2)
+            enabled=True,
+            levels=settings.get("levels", 0),
+            factor=settings.get("factor", 2),
+            t_target=settings.get("t_target", 0.0),
+            r_target=settings.get("r_target", 0.0),
         )
         # The run's versions are the store's; this process only summarised it.
         out.update(

@@ -461,3 +461,38 @@ def test_counts_from_the_done_flags_are_the_cells_of_a_partly_computed_store(tmp
     every = set(range(chunks))
     assert set(multiscale.stored_chunks(group["outcome"])) == every - set(lost)
     assert set(multiscale.stored_chunks(group["done"])) == every - set(lost) - set(unflagged)
+
+
+def _neighbour_disagreement(codes: np.ndarray, periodic) -> np.ndarray:
+    """Bool over a level-0 grid of codes: a face neighbour along a split axis has another code."""
+    out = np.zeros(codes.shape, bool)
+    for axis, k in enumerate(codes.shape):
+        if k == 1:
+            continue
+        for step in (-1, 1):
+            other = np.roll(codes, -step, axis=axis)
+            valid = np.ones(codes.shape, bool)
+            if not periodic[axis]:  # np.roll wraps: drop the wrapped face
+                edge = [slice(None)] * codes.ndim
+                edge[axis] = -1 if step == 1 else 0
+                valid[tuple(edge)] = False
+            out |= valid & (other != codes)
+    return out
+
+
+def test_where_failure_meets_invalid_is_not_refined(tmp_path):
+    # tz and ry reach the fake's invalid region (tz < -5 mm, ry > 0.1), tx and rz its successes.
+    grid = ErrorGrid((0.02, 0.0, 0.01), 0.01, (0.0, np.pi / 12, np.pi), np.pi / 12)
+    refined(tmp_path / "m.zarr", cfg=RefineConfig(enabled=True, levels=1), grid=grid)
+    amap = multiscale.open_multiscale(tmp_path / "m.zarr")
+    codes = amap.codes(0).reshape(grid.shape)
+    periodic = amap.lattices[0].periodic
+    merged = np.where(codes == 4, 1, codes)  # invalid counted as failure
+    expected = np.flatnonzero(_neighbour_disagreement(merged, periodic))
+    np.testing.assert_array_equal(amap.parents(1), expected)
+    # The grid has what the rule is about: failures beside invalid cells, and only those are
+    # left out (every raw disagreement not refined is one of failure against invalid).
+    raw = _neighbour_disagreement(codes, periodic)
+    left_out = raw.ravel() & ~np.isin(np.arange(codes.size), expected)
+    assert left_out.sum() > 0 and set(np.unique(codes.ravel()[left_out])) <= {1, 4}
+    assert {1, 2, 4} <= set(np.unique(codes))

@@ -6,7 +6,9 @@ uncertain are subdivided into blocks of children (`multiscale.py` says how child
 parent) and only those are simulated. A cell is uncertain when
 
 - a face neighbour on the same level's lattice (wrapping on periodic axes) has another code, the
-  neighbour's code being that of the finest stored cell covering it; or
+  neighbour's code being that of the finest stored cell covering it, failure and invalid counting
+  as one (neither is accepted, and where they meet, the tool starting inside the support or not,
+  geometry decides, not the grasp); or
 - its success rate lies strictly between 0 and 1 (several errors inside the cell, or several
   physics draws, disagree).
 
@@ -41,7 +43,7 @@ from tqdm import tqdm
 from taskpose_mjx.core import acceptance_map, multiscale, store_config
 from taskpose_mjx.core.grid import AXIS_NAMES, RY_LIMIT, ErrorGrid
 from taskpose_mjx.core.multiscale import Lattice, RefineSpec
-from taskpose_mjx.outcomes import SUCCEEDED
+from taskpose_mjx.outcomes import SUCCEEDED, Outcome
 from taskpose_mjx.sim import sweep
 from taskpose_mjx.sim.boundary import Simulator, pad
 
@@ -52,6 +54,9 @@ CHUNK_CELLS = 1024
 # 53 M cells (the default 6-D grid's level 2) to a few hundred MB.
 UNCERTAIN_BATCH = 1 << 21
 _RY = 4
+# The classes whose meeting makes a cell uncertain, by code: invalid is failure's class.
+_REFINED_CLASS = np.arange(len(Outcome), dtype=np.uint8)
+_REFINED_CLASS[Outcome.INVALID] = Outcome.FAILURE
 
 
 @dataclasses.dataclass(frozen=True)
@@ -306,7 +311,8 @@ def uncertain_cells(
     on its level's lattice (wrapping on periodic axes, none beyond a non-periodic edge) along an
     axis the next level subdivides has another code; the neighbour's code is that of the finest
     stored cell covering its centre. A disagreement along an axis that is not subdivided is not
-    one that children could resolve.
+    one that children could resolve. Failure and invalid count as one code: refining where they
+    meet changes no acceptance (on the default 6-D grid it was 46 % of level 1's blocks).
 
     Args:
       amap: the map, complete up to `level`.
@@ -317,7 +323,7 @@ def uncertain_cells(
       int64 keys of the level's cells.
     """
     lattice = amap.lattices[level]
-    codes = amap.codes(level)
+    codes = _REFINED_CLASS[amap.codes(level)]
     rates = amap.rates(level)
     tables = amap.child_tables()
     found = []
@@ -343,7 +349,8 @@ def uncertain_cells(
                 at, key = multiscale.descend(
                     amap.grid.shape, amap.factors, tables, other, level, np
                 )
-                uncertain |= valid & (amap.code_at(at, key) != codes[keys])
+                other_codes = _REFINED_CLASS[amap.code_at(at, key)]
+                uncertain |= valid & (other_codes != codes[keys])
         found.append(keys[uncertain])
     return np.concatenate(found) if found else np.zeros(0, np.int64)
 
