@@ -341,6 +341,9 @@ def _sweep_app(cfg: Any) -> None:
         except (OSError, ValueError) as e:  # e.g. an unreadable mesh, a bad physics option
             _fail("taskpose-sweep", e)
         print(f"taskpose-sweep: {_start_line(simulators[0], job)}", file=sys.stderr, flush=True)
+        if simulators[0].config.sim.backend == "mjx":
+            # Else the bar sits at 0 for minutes, now that warp's per-kernel lines are off.
+            print(_COMPILE_LINE, file=sys.stderr, flush=True)
         sims = simulators if job.randomize.active else simulators[0]
         if job.refine.enabled:
             summary = refine.run_refine(
@@ -375,6 +378,12 @@ def _sweep_app(cfg: Any) -> None:
         for simulator in simulators:
             simulator.close()
     print(f"{job.store}: {summary.line()}")
+
+
+_COMPILE_LINE = (
+    "taskpose-sweep: the first batch compiles the MJX rollout first (MJX warp builds its kernels"
+    " once per machine, a few minutes, and caches them in ~/.cache/warp)"
+)
 
 
 def _start_line(simulator: Any, job: SweepJob) -> str:
