@@ -136,7 +136,8 @@ def simulate(name: str, grid: ErrorGrid, rcfg: refine.RefineConfig, args, result
         finally:
             timer.cancel()
         result["wall_s"] = time.perf_counter() - t2
-        if args.check_cells and stopped is None:
+        # The check needs every level: the budget may have stopped a level without an exception.
+        if args.check_cells and stopped is None and multiscale.open_multiscale(store).complete == 1:
             t3 = time.perf_counter()
             result["check"] = check_sample(store, sim, args.check_cells, args.check_seed, args.out)
             result["check"]["wall_s"] = time.perf_counter() - t3
