@@ -105,7 +105,9 @@ def simulate(name: str, grid: ErrorGrid, rcfg: refine.RefineConfig, args, result
     store = Path(args.store_dir) / f"{name}.zarr"
     result.update(object=name, store=str(store), budget_s=args.budget_s)
     result["simulations_before"] = (
-        sum(lv["simulations"] for lv in store_levels(store, 1)) if store.exists() else 0
+        sum(lv["simulations"] for lv in store_levels(store, rcfg.samples_per_cell))
+        if store.exists()
+        else 0
     )
     t0 = time.perf_counter()
     sim = grasp.make_simulator(cfg)
@@ -210,7 +212,7 @@ def check_sample(store: Path, sim, n: int, seed: int, out: Path) -> dict:
 def summarize(store: Path, grid: ErrorGrid, rcfg: refine.RefineConfig, result: dict) -> dict:
     """Adds the store's levels and the rates and estimates derived from them to `result`."""
     level0 = open_acceptance(store).attrs.get("summary", {})
-    levels = store_levels(store, draws=1)
+    levels = store_levels(store, draws=rcfg.samples_per_cell)
     sims = sum(lv["simulations"] for lv in levels)
     before = result.get("simulations_before", 0)
     lattices = multiscale.level_lattices(grid, rcfg.spec)
@@ -220,7 +222,9 @@ def summarize(store: Path, grid: ErrorGrid, rcfg: refine.RefineConfig, result: d
     # when the budget stopped it is lost), and the level-0 sweep's alone: a uniform sweep's rate.
     wall = result.get("wall_s")
     rate = (sims - before) / wall if wall else None  # None: no wall time (--summarize-only)
-    rate0 = level0.get("cells_per_s") or float("nan")
+    # The level-0 sweep's simulations per second (its cells per second times the draws per cell):
+    # a uniform brute force simulates each fine centre once.
+    rate0 = (level0.get("cells_per_s") or float("nan")) * rcfg.samples_per_cell
     steps = result.get("steps_per_cell")
     refined_s = wall - (level0.get("wall_s") or 0.0) if wall else None
     refined = sum(lv["simulations"] for lv in levels[1:])
@@ -299,6 +303,7 @@ def main() -> None:
     p.add_argument("--store-dir", default="maps/refine_gpu")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--tiny", action="store_true")
+    p.add_argument("--samples-per-cell", type=int, default=1, help="refine.samples_per_cell")
     p.add_argument("--t-target-mm", type=float, default=0.0, help="refine.t_target, in mm")
     p.add_argument("--r-target-deg", type=float, default=0.0, help="refine.r_target, in degrees")
     p.add_argument(
@@ -315,6 +320,7 @@ def main() -> None:
         factor=2,
         t_target=args.t_target_mm / 1000,
         r_target=math.radians(args.r_target_deg),
+        samples_per_cell=args.samples_per_cell,
     )
     given = json.loads(args.given.read_text()) if args.given else {}
     out = {
@@ -340,6 +346,7 @@ def main() -> None:
             factor=settings.get("factor", 2),
             t_target=settings.get("t_target", 0.0),
             r_target=settings.get("r_target", 0.0),
+            samples_per_cell=settings.get("samples_per_cell", 1),
         )
         # The run's versions are the store's; this process only summarised it.
         out.update(
