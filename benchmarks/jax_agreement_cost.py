@@ -12,12 +12,17 @@ sweep's `VmapSimulator` splits it. Writes JSON to --out.
     python benchmarks/jax_agreement_cost.py --objects cracker_box --host-devices 2
     python benchmarks/jax_agreement_cost.py --objects cracker_box_real   # the YCB mesh
     python benchmarks/jax_agreement_cost.py --objects mustard_bottle --per-class 8   # fewer cells
+    python benchmarks/jax_agreement_cost.py --objects cracker_box --scan-line-search   # MJX's own
+
+`--scan-line-search` traces MJX's own line search (a scan of `ls_iterations` conds) instead of
+the rollout's `while_loop` (`taskpose_mjx.sim.linesearch`), to time the two apart.
 
 An object `<name>_real` is the real YCB mesh of `<name>` (../shared/ycb, hulls from
 tests/data/coacd) with its stored set `tests/data/agreement/<name>_real.json`.
 """
 
 import argparse
+import contextlib
 import json
 import os
 import time
@@ -42,6 +47,7 @@ def main():
     p.add_argument("--objects", nargs="+", default=["cracker_box"])
     p.add_argument("--per-class", type=int, default=20)
     p.add_argument("--host-devices", type=int, default=1)
+    p.add_argument("--scan-line-search", action="store_true")
     p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "physics")
     args = p.parse_args()
     os.environ.setdefault("TASKPOSE_CACHE", str(ROOT / "tests" / "data" / "coacd"))
@@ -59,9 +65,12 @@ def main():
     from mujoco import mjx
 
     from taskpose_mjx.outcomes import Outcome
+    from taskpose_mjx.sim import linesearch
     from taskpose_mjx.sim.agreement import agreement
     from taskpose_mjx.sim.tasks import grasp, grasp_mjx, grasp_native
 
+    if args.scan_line_search:  # what grasp_mjx.measure enters around each step, made a no-op
+        linesearch.while_loop_line_search = contextlib.nullcontext
     classes = (Outcome.FAILURE, Outcome.SUCCESS, Outcome.UNSTABLE)
     rows = []
     for name in args.objects:
@@ -121,6 +130,7 @@ def main():
             "kappa": a["kappa"],
             "load_1min": os.getloadavg()[0],
             "xla_flags": os.environ.get("XLA_FLAGS", ""),
+            "line_search": "scan" if args.scan_line_search else "while_loop",
         }
         rows.append(row)
         print(
@@ -133,6 +143,7 @@ def main():
     args.out.mkdir(parents=True, exist_ok=True)
     tag = "_".join(args.objects) + (f"_{args.host_devices}dev" if args.host_devices > 1 else "")
     tag += f"_{args.per_class}per_class" if args.per_class != 20 else ""
+    tag += "_scan" if args.scan_line_search else ""
     (args.out / f"jax_agreement_cost_{tag}.json").write_text(json.dumps(rows, indent=1))
 
 

@@ -12,7 +12,7 @@ import jax.numpy as jp
 from jax.typing import ArrayLike
 
 from taskpose_mjx.core import se3
-from taskpose_mjx.sim import backends, boundary, objects, quiet
+from taskpose_mjx.sim import backends, boundary, linesearch, objects, quiet
 from taskpose_mjx.sim.scenes.grasp import build_model
 from taskpose_mjx.sim.tasks import grasp
 from taskpose_mjx.sim.tasks.grasp import GraspConfig, Measures, RolloutParams
@@ -90,7 +90,9 @@ def measure(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> Measures:
 
     The commands at step k are the schedule's at step k until the protective stop fires; from
     then on they stay where they were (the arm stops and holds, the gripper keeps its command).
-    The data is made inside, as impl=warp requires under vmap. Arguments as for `rollout`.
+    The data is made inside, as impl=warp requires under vmap. The steps are traced with MJX
+    jax's line search as a `while_loop` (`linesearch.py`): the values of MJX's scan, without the
+    iterations a vmapped scan runs after the search has converged. Arguments as for `rollout`.
     """
     idx, gripper = params.index, params.gripper
     m = params.model
@@ -122,7 +124,8 @@ def measure(mx: mjx.Model, error: jax.Array, params: RolloutParams) -> Measures:
             mocap_pos=dx.mocap_pos.at[idx.wrist_mocap].set(target),
             ctrl=dx.ctrl.at[idx.grip_actuator].set(params.grip[kc]),
         )
-        dx = mjx.step(mx, dx)
+        with linesearch.while_loop_line_search():
+            dx = mjx.step(mx, dx)
         load = grasp.filtered_load(
             jp.stack(grasp.wrist_load(dx.actuator_force, idx, jp)), load, params.stop_gain
         )
