@@ -8,9 +8,12 @@ per-class recall and Cohen's kappa against the design's bar (recall >= 0.9, kapp
 """
 
 import dataclasses
+import io
 import json
 import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import jax
@@ -31,8 +34,8 @@ AGREEMENT = Path(__file__).resolve().parent / "data" / "agreement"
 YCB = Path(os.environ.get("TASKPOSE_YCB", Path(__file__).resolve().parents[2] / "shared" / "ycb"))
 COACD_CACHE = Path(__file__).resolve().parent / "data" / "coacd"
 # impl=jax compiles for minutes on multi-hull objects on 2 CPU cores: 20 cells per class of the
-# one-hull box (default suite) and of the four-hull mustard bottle (slow), the whole stored sets
-# (24 per class, slow), the GPU all five real meshes with warp.
+# one-hull box and of the four-hull mustard bottle (default suite), the whole stored sets (24 per
+# class, slow), the GPU all five real meshes with warp.
 JAX_OBJECTS = ("cracker_box", "mustard_bottle")
 MIN_PER_CLASS = 20
 CLASSES = (Outcome.FAILURE, Outcome.SUCCESS, Outcome.UNSTABLE)
@@ -99,41 +102,91 @@ def _jax_measures(cfg: grasp.GraspConfig, errors: np.ndarray):
     return got, np.asarray(jax.vmap(lambda x: grasp.classify(x, cfg.task, jp))(got))
 
 
-def _small_set(cfg: grasp.GraspConfig, name: str):
-    """The first `MIN_PER_CLASS` stored cells of each class as native MuJoCo simulates them now,
-    with their native measures (a physics change that empties a class fails here, loudly)."""
+def _small_set(name: str):
+    """The first `MIN_PER_CLASS` stored cells of each class as native MuJoCo simulates them now
+    (fewer where a class has fewer), with their codes and native measures."""
     errors = _cells(name)
-    codes, ms = _native_measures(cfg, errors)
-    counts = np.bincount(codes, minlength=5)
-    assert all(counts[k] >= MIN_PER_CLASS for k in CLASSES), (
-        f"{name}: the stored cells no longer hold {MIN_PER_CLASS} native cells of each class "
-        f"({counts[1:].tolist()}); rerun benchmarks/physics.py scan and select"
-    )
+    codes, ms = _native_measures(_cfg(name), errors)
     take = np.concatenate([np.flatnonzero(codes == k)[:MIN_PER_CLASS] for k in CLASSES])
     return errors[take], codes[take], [ms[i] for i in take]
 
 
-# One compilation per object, then 60 cells of 738 steps: 111 s for the one-hull box, 257 s for the
-# four-hull bottle on two idle cores. The bottle's is slow-marked to keep the default suite under
-# 15 minutes; it passes (kappa 0.925, docs/physics.md).
-@pytest.mark.parametrize(
-    "name", ["cracker_box", pytest.param("mustard_bottle", marks=pytest.mark.slow)]
-)
-def test_jax_agrees_with_native_on_small_stratified_sets(name):
+# Each object's jax side runs in a process of its own (tests/jax_small_set.py), all at once: a
+# compilation or a rollout runs on one thread, so one object after the other leaves a core idle.
+# The bottle's rollout is the longest part (CPU seconds: the box 8 tracing, 30 compiling, 18
+# rolling out; the bottle 12, 45, 97), so its batch is split over two XLA CPU devices.
+SMALL_SET_DEVICES = {"cracker_box": 1, "mustard_bottle": 2}
+SMALL_SET_SCRIPT = Path(__file__).resolve().parent / "jax_small_set.py"
+
+
+@pytest.fixture(scope="module")
+def small_sets(request, tmp_path_factory):
+    """For each object whose small-set test runs: its native cells, codes and measures, and the
+    process that simulates them with MJX jax (started before the native runs, to compile meanwhile)."""
+    names = [
+        item.callspec.params["name"]
+        for item in request.session.items
+        if item.originalname == "test_jax_agrees_with_native_on_small_stratified_sets"
+    ]
+    cells = len(CLASSES) * MIN_PER_CLASS
+    out, procs = tmp_path_factory.mktemp("small_sets"), {}
+    for name in names:
+        env = dict(os.environ)
+        flags = [f for f in env.get("XLA_FLAGS", "").split() if "device_count" not in f]
+        flags.append(f"--xla_force_host_platform_device_count={SMALL_SET_DEVICES[name]}")
+        env.update(XLA_FLAGS=" ".join(flags), JAX_PLATFORMS="cpu")
+        command = [sys.executable, str(SMALL_SET_SCRIPT), name, str(cells), str(out / name)]
+        with open(out / f"{name}.log", "wb") as log:
+            procs[name] = subprocess.Popen(
+                command, env=env, stdin=subprocess.PIPE, stdout=log, stderr=subprocess.STDOUT
+            )
+    sets = {}
+    try:
+        for name, proc in procs.items():
+            errors, want, ms = _small_set(name)
+            buffer = io.BytesIO()
+            # Padded to the compiled batch with the first cell; its copies are dropped below.
+            np.save(buffer, np.concatenate([errors, np.repeat(errors[:1], cells - len(errors), 0)]))
+            proc.stdin.write(buffer.getvalue())
+            proc.stdin.close()
+            sets[name] = (errors, want, ms, proc, out / f"{name}.npz")
+        yield sets
+    finally:
+        for proc in procs.values():
+            proc.kill()
+            proc.wait()
+
+
+def _jax_small_set(sets: dict, name: str):
+    errors, want, ms, proc, path = sets[name]
+    proc.wait(timeout=1800)
+    assert proc.returncode == 0, path.with_suffix(".log").read_text()[-3000:]
+    got = dict(np.load(path))
+    return errors, want, ms, {k: v[: len(errors)] for k, v in got.items()}
+
+
+# 60 cells of 738 steps per object, the box's and the bottle's at once (`small_sets`): 223 CPU s
+# for the two, 236 s wall on the 2-core machine at load 6.5 (the box's alone took about 70 CPU s).
+@pytest.mark.parametrize("name", JAX_OBJECTS)
+def test_jax_agrees_with_native_on_small_stratified_sets(name, small_sets):
     """20 native cells of each of failure, success and unstable: per-class recall >= 0.9 and
     kappa >= 0.85; on the cells both call a success, the object's rise and the pad forces agree."""
-    cfg = _cfg(name, impl="jax")
-    errors, want, ms = _small_set(cfg, name)
-    got, codes = _jax_measures(cfg, errors)
+    errors, want, ms, got = _jax_small_set(small_sets, name)
+    counts = np.bincount(want, minlength=5)
+    assert all(counts[k] >= MIN_PER_CLASS for k in CLASSES), (
+        f"{name}: the stored cells no longer hold {MIN_PER_CLASS} native cells of each class "
+        f"({counts[1:].tolist()}); rerun benchmarks/physics.py scan and select"
+    )
+    codes = got["codes"]
     both = (want == Outcome.SUCCESS) & (codes == Outcome.SUCCESS)
     assert both.sum() >= MIN_PER_CLASS // 2
     rise = np.array([x.rise for x in ms])
-    np.testing.assert_allclose(np.asarray(got.rise)[both], rise[both], atol=3e-3)
+    np.testing.assert_allclose(got["rise"][both], rise[both], atol=3e-3)
     touch = np.array([x.touch for x in ms])[both]
     # Where the object tips in the grip and loads one pad more than the other, friction locks part
     # of the squeeze in, and its split between the pads depends on the path (a box cell: 52/86 N
     # native, 53/93 N jax): every reading within 10 %, and the typical one within 1 %.
-    rel = np.abs(np.asarray(got.touch)[both] - touch) / touch
+    rel = np.abs(got["touch"][both] - touch) / touch
     assert rel.max() <= 0.10 and np.median(rel) <= 0.01, rel
     _check(want, codes, f"{name} jax, {len(errors)} cells")
 
