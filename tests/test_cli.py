@@ -256,7 +256,7 @@ def _saved_chunks(store: Path) -> int:
         return 0  # not created yet (or caught mid-creation)
 
 
-# Three native sweeps of 300 cells on one worker: about a minute on the loaded 2-core machine.
+# Three native sweeps of 150 cells on one worker: about half a minute on the loaded 2-core machine.
 def test_ctrl_c_saves_the_finished_chunks_exits_130_and_a_rerun_completes_the_same_map(tmp_path):
     import re
     import signal
@@ -265,9 +265,9 @@ def test_ctrl_c_saves_the_finished_chunks_exits_130_and_a_rerun_completes_the_sa
     grid = [
         "grid.t_limits=[0.02,0.02,0]",
         f"grid.r_limits=[0,0,{np.pi}]",
-        f"grid.r_step={np.pi / 6}",
+        f"grid.r_step={np.pi / 3}",
     ]
-    # 5 x 5 x 12 = 300 cells in five chunks of 60 (one per tx); batches of 6 cells on one worker.
+    # 5 x 5 x 6 = 150 cells in five chunks of 30 (one per tx); batches of 6 cells on one worker.
     command = [*SWEEP, "sim=native", "sim.workers=1", "sim.batch_size=6", *grid]
     clean = run([*command, "progress=false", "store=clean.zarr"], tmp_path)
     assert clean.returncode == 0, clean.stderr
@@ -297,17 +297,17 @@ def test_ctrl_c_saves_the_finished_chunks_exits_130_and_a_rerun_completes_the_sa
     assert 1 <= saved < 5, "the sweep finished before the interrupt; slow it down"
     message = err.strip().splitlines()[-1]
     assert message == (
-        f"taskpose-sweep: interrupted: {60 * saved} of 300 cells are saved in m.zarr; re-running "
+        f"taskpose-sweep: interrupted: {30 * saved} of 150 cells are saved in m.zarr; re-running "
         "the same command resumes"
     ), err
     # The bar counted saved cells: its last count is what the store holds.
-    counts = [int(n) for n in re.findall(r"(\d+)/300", err)]
-    assert counts and counts[-1] == 60 * saved and set(counts) <= {0, 60, 120, 180, 240}
+    counts = [int(n) for n in re.findall(r"(\d+)/150", err)]
+    assert counts and counts[-1] == 30 * saved and set(counts) <= {0, 30, 60, 90, 120}
     partial = acceptance_map.open_acceptance(tmp_path / "m.zarr")
-    assert partial.attrs["summary"]["computed"] == 60 * saved
+    assert partial.attrs["summary"]["computed"] == 30 * saved
     resumed = run([*command, "progress=false", "store=m.zarr"], tmp_path)
     assert resumed.returncode == 0, resumed.stderr
-    assert f"computed now {300 - 60 * saved}" in resumed.stdout
+    assert f"computed now {150 - 30 * saved}" in resumed.stdout
     a = acceptance_map.open_acceptance(tmp_path / "m.zarr").outcome[...]
     b = acceptance_map.open_acceptance(tmp_path / "clean.zarr").outcome[...]
     assert a.tobytes() == b.tobytes() and set(np.unique(a)) >= {1, 2}
