@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jp
 import mujoco
 import numpy as np
+import pytest
 from mujoco import mjx
 from mujoco.mjx._src import solver
 
@@ -30,7 +31,10 @@ def _contact_states(name: str, errors: np.ndarray, steps: tuple[int, ...]):
     return m, jax.tree.map(lambda *x: jp.stack(x), *states)
 
 
-# 12 s on two loaded cores: one compilation of the solver (traced twice in it), no rollout.
+# 12 s on two loaded cores, one compilation of the solver (traced twice in it): slow-marked to
+# keep the default suite's time for the two objects' agreement tests, which run the while_loop
+# against native MuJoCo.
+@pytest.mark.slow
 def test_the_while_loop_solves_every_state_of_a_batch_as_the_scan_does():
     """Contact states of four box grasps, each while the pads close on it, after the lift and late
     in the hold: twelve different solves in one batch, whose line searches need not end together."""
