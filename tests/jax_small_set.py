@@ -16,6 +16,7 @@ the stored set natively meanwhile) and writes their measures and outcome codes t
 import dataclasses
 import io
 import sys
+import time
 
 import jax
 import jax.numpy as jp
@@ -57,10 +58,19 @@ def main() -> None:
         )
         model = jax.device_put(model, NamedSharding(mesh, PartitionSpec()))
     placeholder = jax.device_put(np.zeros((cells, 6), np.float32), batch)
-    compiled = jax.jit(measure).lower(model[0], placeholder, model[1]).compile()
+    start = time.process_time()
+    lowered = jax.jit(measure).lower(model[0], placeholder, model[1])
+    traced = time.process_time()
+    compiled = lowered.compile()
+    built = time.process_time()
     errors = np.load(io.BytesIO(sys.stdin.buffer.read())).astype(np.float32)
     ms, codes = compiled(model[0], jax.device_put(errors, batch), model[1])
-    np.savez(out, codes=np.asarray(codes), **{k: np.asarray(v) for k, v in ms._asdict().items()})
+    codes = np.asarray(codes)
+    print(
+        f"{name} on {devices} device(s), CPU s of this process: tracing {traced - start:.1f}, "
+        f"compiling {built - traced:.1f}, rollout of {cells} cells {time.process_time() - built:.1f}"
+    )
+    np.savez(out, codes=codes, **{k: np.asarray(v) for k, v in ms._asdict().items()})
 
 
 if __name__ == "__main__":

@@ -160,7 +160,9 @@ def small_sets(request, tmp_path_factory):
 def _jax_small_set(sets: dict, name: str):
     errors, want, ms, proc, path = sets[name]
     proc.wait(timeout=1800)
-    assert proc.returncode == 0, path.with_suffix(".log").read_text()[-3000:]
+    log = path.with_suffix(".log").read_text()
+    assert proc.returncode == 0, log[-3000:]
+    print("\n" + log.strip().splitlines()[-1])
     got = dict(np.load(path))
     return errors, want, ms, {k: v[: len(errors)] for k, v in got.items()}
 
