@@ -551,3 +551,53 @@ def test_the_bracket_without_its_post_is_held_by_both_pads(tmp_path, monkeypatch
     codes, [(ms, _)] = _through_the_simulator(cfg, np.zeros((1, 6)))
     assert codes.tolist() == [Outcome.SUCCESS], (codes, ms)
     assert np.all(ms.touch > 10 * cfg.task.touch_min), ms
+
+
+# A cell where a finger goes through the mug's handle (docs/physics.md, named cases; found by a
+# native search of random cells of the default grid's range, `benchmarks/one_pad_mug.py`): the
+# tool turned 85 degrees and tilted 35 degrees from vertical over the handle. The pads close on
+# the handle's edge; lifted, the handle slips out of the pinch and falls onto the right
+# fingertip, which had passed through its opening, and the mug hangs from it.
+MUG_HOOK = np.array([-0.025, -0.025, 0.0, *np.radians([-25.0, -25.0, 85.0])])
+
+
+def test_a_mug_hanging_by_its_handle_from_one_finger_is_a_failure():
+    """The mug stand-in rises with the gripper hanging from the right pad by its handle, the
+    left pad off it: a failure, where the same measures with both pads on it would count as a
+    (turned) lift. The control, its nominal grasp, is a success. Codes through `tasks.simulate`;
+    the final state from a native replay of the hook cell."""
+    cfg = grasp.default_config("mug")
+    sim = dataclasses.replace(cfg.sim, backend="native", workers=1, batch_size=2)
+    codes = tasks.simulate(dataclasses.replace(cfg, sim=sim), np.stack([MUG_HOOK, np.zeros(6)]))
+    assert codes.tolist() == [Outcome.FAILURE, Outcome.SUCCESS], codes
+    obj = objects.load_object(cfg.object)
+    m = scene.build_model(obj, cfg.gripper, cfg.sim)
+    params = grasp_native.native_params(cfg, m, obj.T_og)
+    d = mujoco.MjData(m)
+    ms = grasp_native.measure(
+        m, d, *(a[0] for a in grasp_native.tool_poses(MUG_HOOK[None], params)), params
+    )
+    body, task = params.index.object_body, cfg.task
+    # It rose with the gripper: its centre of mass 5 cm up, nothing of it on the table.
+    assert d.xipos[body, 2] - params.com_z > task.lifted_min and not ms.stopped, ms
+    # Only the right pad's bumps touch it, on the handle's bars (the last three hulls).
+    handle = {f"hull_{i}" for i in range(len(obj.hulls) - 3, len(obj.hulls))}
+    weight_on_pad = np.zeros(3)
+    for i in range(d.ncon):
+        a, b = d.contact.geom[i]
+        if body not in (m.geom_bodyid[a], m.geom_bodyid[b]):
+            continue
+        other, own = (a, b) if m.geom_bodyid[b] == body else (b, a)
+        assert m.geom(int(other)).name.startswith("right_bump"), m.geom(int(other)).name
+        assert m.geom(int(own)).name in handle, m.geom(int(own)).name
+        f = np.zeros(6)
+        mujoco.mj_contactForce(m, d, i, f)
+        # The contact force acts on the second geom along the frame's normal (first row).
+        sign = 1.0 if own == b else -1.0
+        weight_on_pad += sign * d.contact.frame[i].reshape(3, 3).T @ f[:3]
+    # ... which carry its weight: it hangs from that pad, not thrown or falling.
+    np.testing.assert_allclose(weight_on_pad[2], obj.mass * 9.81, rtol=0.25)
+    assert ms.touch[0] == 0.0 and ms.touch[1] > task.touch_min, ms.touch
+    # The one-pad rule decides: with both pads on it, it would be lifted (and turned in the hand).
+    both = ms._replace(touch=np.full(2, ms.touch[1]))
+    assert grasp.classify(both, task, np) == Outcome.UNSTABLE
