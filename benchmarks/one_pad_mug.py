@@ -8,15 +8,23 @@ Native MuJoCo, in this process, the mug at its own 1 ms step (any object: `--obj
   (centre of mass 3 cm up, lowest point 5 mm clear, no stop) with fewer than two pads touching.
 - `around`: `--cells` random cells within `--span-mm` / `--span-deg` of the cell, how many end
   hung from the fingers and how they are classified (`one_pad_around_<object>_<tag>.jsonl.gz`).
-- `cell`: one cell and its 24 neighbours 0.5 and 1 mm / degree off along each error axis, with
-  the contacts of the object at the end of the hold; a markdown table and JSON
+- `near`: around each one-pad cell of a search file (`--hits`), the cell and `--cells` - 1
+  random cells within the spans, on this object (`one_pad_near_<object>.jsonl.gz`): the stand-in's
+  cases tried on the real mesh.
+- `cell`: one cell and its neighbours `--sizes` (0.001, 0.5 and 1) mm / degree off along each
+  error axis (36), with the contacts of the object at the end of the hold, and the centre's pad
+  readings through its rollout; a markdown table and JSON
   (`one_pad_mug_<object>_<tag>.{md,json}`).
 
     python benchmarks/one_pad_mug.py search --cells 3000 --seed 1
     python benchmarks/one_pad_mug.py search --real --cells 3000 --seed 3
-    python benchmarks/one_pad_mug.py cell --error -25 -25 0 -25 -25 85
+    python benchmarks/one_pad_mug.py cell                # the test's cell, -18 4 2 7 -39 -69
+    python benchmarks/one_pad_mug.py cell --real --error -18 2 4 4.5 -38.5 -68.5
+    python benchmarks/one_pad_mug.py cell --error -25 -25 0 -25 -25 85 --tag hook_rz85
     python benchmarks/one_pad_mug.py cell --error -30 -20 0 -30 -30 90 --tag grid_cell
     python benchmarks/one_pad_mug.py around --cells 200 --seed 0
+    python benchmarks/one_pad_mug.py near --real --cells 30 --seed 5 \\
+        --hits benchmarks/results/physics/one_pad_search_mug_s1.jsonl.gz
     python benchmarks/one_pad_mug.py summary   # the searches' counts from their files
 """
 
@@ -195,10 +203,34 @@ def _phases(cfg, m, d, params, error: np.ndarray) -> list[str]:
     ]
 
 
+def near(args, cfg, m, d, params) -> None:
+    """Around every one-pad cell of a search file (`--hits`, e.g. the stand-in's): the cell itself
+    and `--cells` - 1 random cells within --span-mm / --span-deg, on this object (e.g. --real)."""
+    with gzip.open(args.hits, "rt") as f:
+        found = [json.loads(line) for line in f]
+    hits = [r["error"] for r in found if held_up(r) and pads(r, cfg.task.touch_min) == 1]
+    rng = np.random.default_rng(args.seed)
+    span = np.array([args.span_mm * 1e-3] * 3 + [np.radians(args.span_deg)] * 3)
+    rows = []
+    for hit in hits:
+        for i in range(args.cells):
+            e = np.array(hit) + (rng.uniform(-span, span) if i else 0.0)
+            rows.append({**measure(cfg, m, d, params, e), "hit": hit})
+            if held_up(rows[-1]) and pads(rows[-1], cfg.task.touch_min) == 1:
+                print("cell", len(rows) - 1, rows[-1], flush=True)
+    name = f"{args.object}{'_real' if args.real else ''}"
+    with gzip.open(args.out / f"one_pad_near_{name}.jsonl.gz", "wt") as f:
+        f.writelines(json.dumps(r) + "\n" for r in rows)
+    print(
+        f"{name}, around the {len(hits)} one-pad cells of {args.hits.name}: "
+        f"{summary(rows, cfg.task.touch_min)}"
+    )
+
+
 def neighbourhood(args, cfg, m, d, params) -> None:
     centre = _centre(args)
     cells = [("centre", centre)]
-    for size, axis, sign in itertools.product((0.5, 1.0), range(6), (-1, 1)):
+    for size, axis, sign in itertools.product(args.sizes, range(6), (-1, 1)):
         e = centre.copy()
         e[axis] += sign * (size * 1e-3 if axis < 3 else np.radians(size))
         unit = "mm" if axis < 3 else "deg"
@@ -236,7 +268,7 @@ def neighbourhood(args, cfg, m, d, params) -> None:
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("mode", choices=["search", "cell", "around", "summary"])
+    p.add_argument("mode", choices=["search", "cell", "around", "near", "summary"])
     p.add_argument("--object", default="mug")
     p.add_argument("--real", action="store_true", help="the real YCB mesh (../shared/ycb)")
     p.add_argument("--cells", type=int, default=3000)
@@ -247,11 +279,19 @@ def main():
         "--error",
         type=float,
         nargs=6,
-        default=[-25, -25, 0, -25, -25, 85],
+        default=[-18, 4, 2, 7, -39, -69],
         help="the cell: tx ty tz (mm), rx ry rz (deg)",
     )
     p.add_argument("--span-mm", type=float, default=5.0, help="around: translation span")
     p.add_argument("--span-deg", type=float, default=5.0, help="around: rotation span")
+    p.add_argument(
+        "--sizes",
+        type=float,
+        nargs="+",
+        default=[0.001, 0.5, 1.0],
+        help="cell: the neighbours' offsets (mm and degrees)",
+    )
+    p.add_argument("--hits", type=Path, help="near: a search's .jsonl.gz")
     p.add_argument("--tag", default="hook", help="names the cell's files")
     p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "physics")
     args = p.parse_args()
@@ -261,9 +301,13 @@ def main():
         shutil.copytree(ROOT / "tests" / "data" / "coacd", Path(tmp) / "coacd")
         os.environ["TASKPOSE_CACHE"] = str(Path(tmp) / "coacd")
         state = setup(args.object, args.real)
-        {"search": search, "cell": neighbourhood, "around": around, "summary": summarise}[
-            args.mode
-        ](args, *state)
+        {
+            "search": search,
+            "cell": neighbourhood,
+            "around": around,
+            "near": near,
+            "summary": summarise,
+        }[args.mode](args, *state)
 
 
 if __name__ == "__main__":

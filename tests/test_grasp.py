@@ -553,41 +553,52 @@ def test_the_bracket_without_its_post_is_held_by_both_pads(tmp_path, monkeypatch
     assert np.all(ms.touch > 10 * cfg.task.touch_min), ms
 
 
-# A cell where a finger goes through the mug's handle (docs/physics.md, named cases; found by a
-# native search of random cells of the default grid's range, `benchmarks/one_pad_mug.py`): the
-# tool turned 85 degrees and tilted 35 degrees from vertical over the handle. The pads close on
-# the handle's edge; lifted, the handle slips out of the pinch and falls onto the right
-# fingertip, which had passed through its opening, and the mug hangs from it.
-MUG_HOOK = np.array([-0.025, -0.025, 0.0, *np.radians([-25.0, -25.0, 85.0])])
+# Cells where a finger goes through the mug's handle (docs/physics.md, named cases), found by a
+# native search of random cells of the default grid's range on the stand-in and then around its
+# cases on the real mesh (`benchmarks/one_pad_mug.py`): the tool turned about 70 degrees from the
+# nominal grasp and tilted about 40 degrees, the right finger passing down through the handle's
+# opening. On the stand-in the pads close past the handle without holding it and the lift catches
+# it on the right fingertip; on the real mesh they pinch its edge, which slips out of the pinch
+# near the top of the lift and falls onto that fingertip.
+MUG_HOOK = {
+    False: np.array([-0.018, 0.004, 0.002, *np.radians([7.0, -39.0, -69.0])]),
+    True: np.array([-0.018, 0.002, 0.004, *np.radians([4.5, -38.5, -68.5])]),
+}
 
 
-def test_a_mug_hanging_by_its_handle_from_one_finger_is_a_failure():
-    """The mug stand-in rises with the gripper hanging from the right pad by its handle, the
-    left pad off it: a failure, where the same measures with both pads on it would count as a
-    (turned) lift. The control, its nominal grasp, is a success. Codes through `tasks.simulate`;
-    the final state from a native replay of the hook cell."""
-    cfg = grasp.default_config("mug")
+@pytest.mark.parametrize("real", [False, True], ids=["standin", "real"])
+def test_a_mug_hanging_by_its_handle_from_one_finger_is_a_failure(real, tmp_path, monkeypatch):
+    """The mug rises with the gripper hanging from the right pad by its handle, the left pad off
+    it: a failure, where the same measures with both pads on it would count as a (turned) lift.
+    The control, its nominal grasp, is a success. Codes through `tasks.simulate`; the final state
+    from a native replay of the hook cell."""
+    cfg = _maybe_real("mug", real, tmp_path, monkeypatch)
+    hook = MUG_HOOK[real]
     sim = dataclasses.replace(cfg.sim, backend="native", workers=1, batch_size=2)
-    codes = tasks.simulate(dataclasses.replace(cfg, sim=sim), np.stack([MUG_HOOK, np.zeros(6)]))
+    codes = tasks.simulate(dataclasses.replace(cfg, sim=sim), np.stack([hook, np.zeros(6)]))
     assert codes.tolist() == [Outcome.FAILURE, Outcome.SUCCESS], codes
     obj = objects.load_object(cfg.object)
     m = scene.build_model(obj, cfg.gripper, cfg.sim)
     params = grasp_native.native_params(cfg, m, obj.T_og)
     d = mujoco.MjData(m)
     ms = grasp_native.measure(
-        m, d, *(a[0] for a in grasp_native.tool_poses(MUG_HOOK[None], params)), params
+        m, d, *(a[0] for a in grasp_native.tool_poses(hook[None], params)), params
     )
     body, task = params.index.object_body, cfg.task
     # It rose with the gripper: its centre of mass 5 cm up, nothing of it on the table.
     assert d.xipos[body, 2] - params.com_z > task.lifted_min and not ms.stopped, ms
-    # Only the right pad's bumps touch it, on the handle's bars (the last three hulls).
-    handle = {f"hull_{i}" for i in range(len(obj.hulls) - 3, len(obj.hulls))}
+    # The handle's hulls: those reaching 50 mm beyond the body's axis towards +x (the rim's outer
+    # radius is 46.5 mm).
+    axis_x = cfg.object.symmetry.axis_xy[0]
+    handle = {f"hull_{i}" for i, h in enumerate(obj.hulls) if np.max(h[:, 0]) > axis_x + 0.05}
+    assert 0 < len(handle) <= 4, handle
     weight_on_pad = np.zeros(3)
     for i in range(d.ncon):
         a, b = d.contact.geom[i]
         if body not in (m.geom_bodyid[a], m.geom_bodyid[b]):
             continue
         other, own = (a, b) if m.geom_bodyid[b] == body else (b, a)
+        # Only the right pad's bumps touch it, and only on the handle.
         assert m.geom(int(other)).name.startswith("right_bump"), m.geom(int(other)).name
         assert m.geom(int(own)).name in handle, m.geom(int(own)).name
         f = np.zeros(6)
@@ -595,7 +606,7 @@ def test_a_mug_hanging_by_its_handle_from_one_finger_is_a_failure():
         # The contact force acts on the second geom along the frame's normal (first row).
         sign = 1.0 if own == b else -1.0
         weight_on_pad += sign * d.contact.frame[i].reshape(3, 3).T @ f[:3]
-    # ... which carry its weight: it hangs from that pad, not thrown or falling.
+    # ... and they carry its weight: it hangs from that pad, neither thrown nor falling.
     np.testing.assert_allclose(weight_on_pad[2], obj.mass * 9.81, rtol=0.25)
     assert ms.touch[0] == 0.0 and ms.touch[1] > task.touch_min, ms.touch
     # The one-pad rule decides: with both pads on it, it would be lifted (and turned in the hand).
