@@ -556,10 +556,10 @@ def test_the_bracket_without_its_post_is_held_by_both_pads(tmp_path, monkeypatch
 # Cells where a finger goes through the mug's handle (docs/physics.md, named cases), found by a
 # native search of random cells of the default grid's range on the stand-in and then around its
 # cases on the real mesh (`benchmarks/one_pad_mug.py`): the tool turned about 70 degrees from the
-# nominal grasp and tilted about 40 degrees, the right finger passing down through the handle's
-# opening. On the stand-in the pads close past the handle without holding it and the lift catches
-# it on the right fingertip; on the real mesh they pinch its edge, which slips out of the pinch
-# near the top of the lift and falls onto that fingertip.
+# nominal grasp and tilted 39 degrees, beside the handle, so that closing sweeps the fingers through
+# its opening. On the stand-in they close through it without holding the mug and the lift catches
+# the handle on their tips; on the real mesh they pinch it, and it slips out of the pinch at the top
+# of the lift onto the fingertips. The mug ends hanging by the handle from the right pad's tip.
 MUG_HOOK = {
     False: np.array([-0.018, 0.004, 0.002, *np.radians([7.0, -39.0, -69.0])]),
     True: np.array([-0.018, 0.002, 0.004, *np.radians([4.5, -38.5, -68.5])]),
