@@ -161,7 +161,8 @@ def around(args, cfg, m, d, params) -> None:
     with gzip.open(args.out / f"one_pad_around_{name}.jsonl.gz", "wt") as f:
         f.writelines(json.dumps(r) + "\n" for r in rows)
     print(
-        f"{name}, within {args.span_mm} mm / {args.span_deg} deg: {summary(rows, cfg.task.touch_min)}"
+        f"{name}, within {args.span_mm} mm / {args.span_deg} deg: "
+        f"{summary(rows, cfg.task.touch_min)}"
     )
     # Hung from the fingertips rather than squeezed: both pads above touch_min but one of them
     # under a twelfth of the grip force (the mug weighs 1.2 N, the grip is 60 N per pad).
@@ -197,7 +198,8 @@ def _phases(cfg, m, d, params, error: np.ndarray) -> list[str]:
             for k in range(params.closed_step + 150, params.hold_step, 150)
         ),
         f"hold (steps {params.hold_step}-{len(t) - 1}): rise {1e3 * hold[:, 0].min():.1f}-"
-        f"{1e3 * hold[:, 0].max():.1f} mm, touch L {hold[:, 1].min():.2f}-{hold[:, 1].max():.2f} N, "
+        f"{1e3 * hold[:, 0].max():.1f} mm, "
+        f"touch L {hold[:, 1].min():.2f}-{hold[:, 1].max():.2f} N, "
         f"R {hold[:, 2].min():.2f}-{hold[:, 2].max():.2f} N; one pad alone in "
         f"{100 * one.mean():.1f} % of its steps",
     ]

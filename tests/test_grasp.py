@@ -585,7 +585,7 @@ def test_a_mug_hanging_by_its_handle_from_one_finger_is_a_failure(real, tmp_path
         m, d, *(a[0] for a in grasp_native.tool_poses(hook[None], params)), params
     )
     body, task = params.index.object_body, cfg.task
-    # It rose with the gripper: its centre of mass 5 cm up, nothing of it on the table.
+    # It rose with the gripper: its centre of mass 5 cm up (below: only the right pad touches it).
     assert d.xipos[body, 2] - params.com_z > task.lifted_min and not ms.stopped, ms
     # The handle's hulls: those reaching 50 mm beyond the body's axis towards +x (the rim's outer
     # radius is 46.5 mm).
