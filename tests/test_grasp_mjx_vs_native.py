@@ -169,6 +169,25 @@ def test_jax_agrees_with_native_on_the_one_pad_lift(tmp_path, monkeypatch):
     assert not np.asarray(got.stopped).any()
 
 
+@pytest.mark.slow  # one compilation of the 16-hull mug at 1 ms and 2 cells: about 130 s
+def test_jax_agrees_with_native_on_the_mug_hung_from_one_finger():
+    """The named one-pad case on the mug stand-in (test_grasp.py's `MUG_HOOK`, hung by its handle
+    from the right fingertip): jax hangs it from the right pad alone too and calls it a failure;
+    the nominal grasp, the control, is a success in both."""
+    from test_grasp import MUG_HOOK
+
+    cfg = grasp.default_config("mug")
+    errors = np.stack([MUG_HOOK[False], np.zeros(6)])
+    want, ms = _native_measures(cfg, errors)
+    got, codes = _jax_measures(cfg, errors)
+    np.testing.assert_array_equal(want, [Outcome.FAILURE, Outcome.SUCCESS])
+    np.testing.assert_array_equal(codes, want)
+    touch = np.asarray(got.touch)[0]
+    assert touch[0] == 0.0 and cfg.task.touch_min < touch[1] < 3.0, touch  # about its 1.16 N
+    np.testing.assert_allclose(np.asarray(got.rise)[0], ms[0].rise, atol=5e-3)
+    assert not np.asarray(got.stopped).any()
+
+
 @pytest.mark.slow
 def test_simulate_mjx_pads_and_batches_without_changing_outcomes():
     errors = _cells("cracker_box")[::8]
