@@ -8,7 +8,7 @@ line MJX prints (e.g. warp installed but failing to load) on to stderr; `silence
 filters JAX's probing messages for backends that are not installed, and nothing else.
 
 Where warp is installed, it logs at its INFO level a line per kernel module loaded ("Module ...
-load on device 'cuda:0' took 0.66 ms (cached)"): about a hundred lines on stdout at the start of
+load on device 'cuda:0' took 0.66 ms (cached)"): dozens of lines on stdout at the start of
 every MJX warp sweep. `import_mjx` raises warp's log threshold to its WARNING level, so its
 warnings and errors still show.
 """
