@@ -330,6 +330,7 @@ def uncertain_cells(
     for start in range(0, len(codes), UNCERTAIN_BATCH):
         keys = np.arange(start, min(start + UNCERTAIN_BATCH, len(codes)), dtype=np.int64)
         index = amap.cell_index(level, keys)
+        mine = codes[keys]
         uncertain = np.zeros(len(keys), bool)
         if rates is not None:
             uncertain |= (rates[keys] > 0) & (rates[keys] < 1)
@@ -350,7 +351,7 @@ def uncertain_cells(
                     amap.grid.shape, amap.factors, tables, other, level, np
                 )
                 other_codes = _REFINED_CLASS[amap.code_at(at, key)]
-                uncertain |= valid & (other_codes != codes[keys])
+                uncertain |= valid & (other_codes != mine)
         found.append(keys[uncertain])
     return np.concatenate(found) if found else np.zeros(0, np.int64)
 
@@ -477,9 +478,7 @@ def _summary(amap, computed, draws, wall, finest: Lattice) -> RefineSummary:
 
 def _reachable_cells(lattice: Lattice) -> int:
     # Only ry decides reachability: its reachable values times the cells of the other axes.
-    ry = np.zeros((lattice.shape[_RY], 6), np.int64)
-    ry[:, _RY] = np.arange(lattice.shape[_RY])
-    reachable = int((~multiscale.unreachable(lattice, ry)).sum())
+    reachable = int(multiscale.reachable_ry(lattice).sum())
     return reachable * (lattice.size // lattice.shape[_RY])
 
 
