@@ -176,7 +176,29 @@ def check_sample(store: Path, sim, n: int, seed: int, out: Path) -> dict:
         index = np.concatenate([index, draw[reach[draw[:, 4]]]])[:n]
     truth = boundary.run_batches(sim, fine.centres(index))
     np.savez_compressed(out.with_suffix(".check.npz"), index=index.astype(np.int16), truth=truth)
-    accepted = np.isin(truth, SUCCEEDED)
+    return {
+        "cells": n,
+        "seed": seed,
+        "lattice_shape": list(fine.shape),
+        "truth_codes": np.bincount(truth, minlength=5).tolist(),
+        "depths": score_sample(amap, index, truth),
+    }
+
+
+def score_sample(amap: multiscale.MultiscaleMap, index: np.ndarray, truth: np.ndarray) -> list:
+    """Per depth (level 0 alone, levels 0-1, ...), the map's labels against a sample's truth.
+
+    Args:
+      amap: the map (its levels may be partly computed: such cells count as `not_computed`).
+      index: (n, 6) per-axis indices of the sample's cells on the map's finest lattice.
+      truth: (n,) the codes simulated at their centres.
+
+    Besides the agreement of codes and of acceptance (with Wilson intervals), the accepted cells'
+    recall and the map's precision, and `accepted_reached`: how many of the truly accepted cells
+    lie in a cell of that depth's finest level (a block chosen there, computed or not), the
+    most that refining from those blocks can find.
+    """
+    n, accepted = len(truth), np.isin(truth, SUCCEEDED)
     tables = amap.child_tables()
     depths = []
     for d in range(amap.depth + 1):
@@ -186,10 +208,9 @@ def check_sample(store: Path, sim, n: int, seed: int, out: Path) -> dict:
             amap.grid.shape, amap.factors[:d], tables[:d], index // np.array(scale), d, np
         )
         codes = amap.code_at(at, key)
-        same, same_acc = (
-            int((codes == truth).sum()),
-            int((np.isin(codes, SUCCEEDED) == accepted).sum()),
-        )
+        said = np.isin(codes, SUCCEEDED)
+        same, same_acc = int((codes == truth).sum()), int((said == accepted).sum())
+        hits = int((said & accepted).sum())
         depths.append(
             {
                 "levels": f"0-{d}" if d else "0",
@@ -197,16 +218,16 @@ def check_sample(store: Path, sim, n: int, seed: int, out: Path) -> dict:
                 "codes_agree_95": wilson(same, n),
                 "acceptance_agrees": same_acc / n,
                 "acceptance_agrees_95": wilson(same_acc, n),
+                "accepted": int(accepted.sum()),
+                "accepted_found": hits,
+                "recall": hits / max(int(accepted.sum()), 1),
+                "map_accepts": int(said.sum()),
+                "precision": hits / max(int(said.sum()), 1),
+                "accepted_reached": int((accepted & (at == d)).sum()),
                 "not_computed": int((codes == 0).sum()),
             }
         )
-    return {
-        "cells": n,
-        "seed": seed,
-        "lattice_shape": list(fine.shape),
-        "truth_codes": np.bincount(truth, minlength=5).tolist(),
-        "depths": depths,
-    }
+    return depths
 
 
 def summarize(store: Path, grid: ErrorGrid, rcfg: refine.RefineConfig, result: dict) -> dict:
@@ -221,13 +242,22 @@ def summarize(store: Path, grid: ErrorGrid, rcfg: refine.RefineConfig, result: d
     # This run's cells per second over all its levels (compilation excluded; the work in flight
     # when the budget stopped it is lost), and the level-0 sweep's alone: a uniform sweep's rate.
     wall = result.get("wall_s")
-    rate = (sims - before) / wall if wall else None  # None: no wall time (--summarize-only)
+    # None: no wall time (--summarize-only), or nothing simulated (a resumed complete map).
+    rate = (sims - before) / wall if wall and sims > before else None
     # The level-0 sweep's simulations per second (its cells per second times the draws per cell):
     # a uniform brute force simulates each fine centre once.
     rate0 = (level0.get("cells_per_s") or float("nan")) * rcfg.samples_per_cell
     steps = result.get("steps_per_cell")
-    refined_s = wall - (level0.get("wall_s") or 0.0) if wall else None
-    refined = sum(lv["simulations"] for lv in levels[1:])
+    # The refined levels' rate: this run's time less its level-0 sweep's, when it ran one (a
+    # resumed run whose level 0 was already complete spent all its time on refined levels).
+    level0_sims = levels[0]["simulations"]
+    if before >= level0_sims:
+        refined_s, refined = wall, sims - before
+    elif before == 0:
+        refined_s = wall - (level0.get("wall_s") or 0.0) if wall else None
+        refined = sims - level0_sims
+    else:  # level 0 resumed part-way: its share of this run's time is not known
+        refined_s, refined = None, None
     result.update(
         stopped=result.get("stopped")
         or ("budget" if any(lv["complete"] < 1 for lv in levels) else None),
@@ -260,6 +290,31 @@ def summarize_safely(store, grid, rcfg, result: dict) -> dict:
     except KeyboardInterrupt:
         result["summary_interrupted"] = True
     return result
+
+
+def scored_sample(amap: multiscale.MultiscaleMap, finest: multiscale.Lattice, path: Path) -> dict:
+    """A saved check sample (`check_sample`'s npz) scored against a map, perhaps a partial one.
+
+    Args:
+      amap: the map.
+      finest: the lattice of the map's last level once complete (its refine settings'), the
+        sample's; a map whose levels stop above it is scored on its own finest stored level.
+      path: the npz.
+    """
+    saved = np.load(path)
+    index, truth = saved["index"].astype(np.int64), saved["truth"]
+    if index.shape[1:] != (6,) or (index.max(axis=0) >= np.asarray(finest.shape)).any():
+        raise SystemExit(f"{path}: its cells are not on this map's finest lattice {finest.shape}")
+    stored = np.asarray(amap.lattices[-1].shape)
+    index = index // (np.asarray(finest.shape) // stored)  # onto the finest level stored so far
+    return {
+        "from": str(path),
+        "cells": len(truth),
+        "lattice_shape": list(finest.shape),
+        "scored_on": stored.tolist(),
+        "truth_codes": np.bincount(truth, minlength=5).tolist(),
+        "depths": score_sample(amap, index, truth),
+    }
 
 
 # Fields of `--given` that belong to the JSON's top level rather than to the object's entry.
@@ -313,6 +368,12 @@ def main() -> None:
     p.add_argument("--check-seed", type=int, default=0)
     p.add_argument("--summarize-only", type=Path, metavar="STORE", help="no simulator: a store")
     p.add_argument("--given", type=Path, help="with --summarize-only: a JSON of measured fields")
+    p.add_argument(
+        "--check-from",
+        type=Path,
+        metavar="NPZ",
+        help="with --summarize-only: score a saved check sample (*.check.npz) against the store",
+    )
     args = p.parse_args()
     grid = TINY_GRID if args.tiny else DEFAULT_GRID
     rcfg = refine.RefineConfig(
@@ -358,6 +419,9 @@ def main() -> None:
         out["objects"].append(stored_facts(store, given))
         if given:
             out["objects"][-1]["given"] = sorted(given)
+        if args.check_from:
+            finest = multiscale.level_lattices(grid, rcfg.spec)[-1]
+            out["objects"][-1]["check"] = scored_sample(amap, finest, args.check_from)
         summarize_safely(store, grid, rcfg, out["objects"][-1])
         write()
         return
