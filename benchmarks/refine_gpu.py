@@ -199,15 +199,11 @@ def score_sample(amap: multiscale.MultiscaleMap, index: np.ndarray, truth: np.nd
     most that refining from those blocks can find.
     """
     n, accepted = len(truth), np.isin(truth, SUCCEEDED)
-    tables = amap.child_tables()
     depths = []
     for d in range(amap.depth + 1):
         # The sample's cells on level d's lattice: divided by the children of the levels above.
         scale = [math.prod(f[a] for f in amap.factors[d:]) for a in range(6)]
-        at, key = multiscale.descend(
-            amap.grid.shape, amap.factors[:d], tables[:d], index // np.array(scale), d, np
-        )
-        codes = amap.code_at(at, key)
+        at, codes = amap.codes_of_cells(index // np.array(scale), d)
         said = np.isin(codes, SUCCEEDED)
         same, same_acc = int((codes == truth).sum()), int((said == accepted).sum())
         hits = int((said & accepted).sum())

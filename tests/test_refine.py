@@ -166,6 +166,37 @@ def test_a_store_with_one_refined_block_scores_each_sample_from_its_level(tmp_pa
             np.testing.assert_allclose(float(p), expected.mean(), atol=1e-6)
 
 
+def test_codes_of_cells_read_each_fine_cell_from_its_level(tmp_path):
+    # The map's label of each cell of the level-1 lattice, as a brute force at that step is
+    # compared with: inside the hand-built block its child's code, elsewhere the level-0 cell's.
+    grid, store = slice_grid(), tmp_path / "m.zarr"
+    run_sweep(store, grid, fake.FakeSimulator(FAKE), progress=False)
+    level0 = acceptance_map.open_acceptance(store).outcome[...]
+    parent_idx = (1, 3, 0, 0, 0, 5)
+    children = np.array([2, 1, 3, 2, 1, 2, 2, 3], np.uint8)
+    _hand_refine(store, grid, int(np.ravel_multi_index(parent_idx, grid.shape)), children)
+    amap = multiscale.open_multiscale(store)
+    (f,) = amap.factors
+    fine = np.stack(np.unravel_index(np.arange(amap.lattices[1].size), amap.lattices[1].shape), -1)
+    # Plain numpy: the parent by integer division; the child's place in C order of the split axes.
+    parent = fine // np.asarray(f)
+    local = fine - parent * np.asarray(f)
+    split = [a for a in range(6) if f[a] > 1]
+    child = np.ravel_multi_index(tuple(local[:, a] for a in split), [f[a] for a in split])
+    in_block = np.all(parent == parent_idx, axis=1)
+    expected = np.where(in_block, children[child], level0[tuple(parent.T)])
+    assert in_block.sum() == 8 and len(np.unique(expected[in_block])) == 3
+    level, codes = amap.codes_of_cells(fine)
+    np.testing.assert_array_equal(codes, expected)
+    np.testing.assert_array_equal(level, in_block.astype(int))
+    level, codes = amap.codes_of_cells(np.array(parent_idx)[None], depth=0)
+    assert level.tolist() == [0] and codes.tolist() == [level0[parent_idx]]
+    with pytest.raises(ValueError, match="lattice"):
+        amap.codes_of_cells(np.array([amap.lattices[1].shape]))
+    with pytest.raises(ValueError, match="depth"):
+        amap.codes_of_cells(fine, depth=2)
+
+
 class SeamSimulator(fake.FakeSimulator):
     """Success where sin(rz) > 0 and |tx| <= 1 cm: an outcome boundary on the rz = ±pi seam."""
 

@@ -652,6 +652,30 @@ class MultiscaleMap:
                 out[here] = self.codes(m)[key[here]]
         return out
 
+    def codes_of_cells(self, index: np.ndarray, depth: int | None = None):
+        """Codes of lattice cells, each read from the finest stored level covering it.
+
+        What a brute force at a level's step is compared with: the map's label of each of its
+        cells. Blocks are followed whether or not computed (such cells read 0).
+
+        Args:
+          index: (..., 6) per-axis indices on level `depth`'s lattice.
+          depth: the lattice's level, 0 .. depth; None: the finest stored.
+
+        Returns:
+          `(level, codes)`: the level each cell was read from and its code there.
+        """
+        depth = self.depth if depth is None else depth
+        if not 0 <= depth <= self.depth:
+            raise ValueError(f"depth must be in 0..{self.depth}, got {depth}")
+        index = np.asarray(index, np.int64)
+        shape = self.lattices[depth].shape
+        if index.shape[-1:] != (6,) or (index < 0).any() or (index >= np.asarray(shape)).any():
+            raise ValueError(f"index must be (..., 6) cells of the lattice {shape}")
+        tables = self.child_tables()[:depth]
+        level, key = descend(self.grid.shape, self.factors[:depth], tables, index, depth, np)
+        return level, self.code_at(level, key)
+
     @property
     def complete(self) -> float:
         """Fraction of the stored cells of all levels that are computed."""
