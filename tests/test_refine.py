@@ -527,3 +527,21 @@ def test_where_failure_meets_invalid_is_not_refined(tmp_path):
     left_out = raw.ravel() & ~np.isin(np.arange(codes.size), expected)
     assert left_out.sum() > 0 and set(np.unique(codes.ravel()[left_out])) <= {1, 4}
     assert {1, 2, 4} <= set(np.unique(codes))
+
+
+def test_with_draws_a_cell_beside_a_successful_draw_is_refined(tmp_path):
+    # Two draws per cell: a cell with one successful draw has a failing majority code (a tie goes
+    # to the lower code), so only the draws' rule looks beside it, as a centre's success would.
+    cfg = RefineConfig(enabled=True, levels=1, samples_per_cell=2)
+    refined(tmp_path / "m.zarr", cfg=cfg)
+    amap = multiscale.open_multiscale(tmp_path / "m.zarr")
+    grid, periodic = amap.grid, amap.lattices[0].periodic
+    codes, rates = fake_cells(tmp_path / "m.zarr", 0, 2, cfg.seed)
+    codes, rates = np.where(codes == 4, 1, codes).reshape(grid.shape), rates.reshape(grid.shape)
+    mixed = (rates > 0) & (rates < 1)
+    by_codes = mixed | _neighbour_disagreement(codes, periodic)
+    expected = by_codes | _neighbour_disagreement(rates > 0, periodic)
+    np.testing.assert_array_equal(amap.parents(1), np.flatnonzero(expected))
+    # The grid has what the rule is about: cells refined only because a neighbour has a
+    # successful draw and they have none (or the other way round).
+    assert (expected & ~by_codes).sum() > 0 and mixed.sum() > 0

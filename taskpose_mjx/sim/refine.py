@@ -10,7 +10,11 @@ parent) and only those are simulated. A cell is uncertain when
   as one (neither is accepted, and where they meet, the tool starting inside the support or not,
   geometry decides, not the grasp); or
 - its success rate lies strictly between 0 and 1 (several errors inside the cell, or several
-  physics draws, disagree).
+  physics draws, disagree); or
+- with draws, a face neighbour (as above) has a successful draw and it has none, or the other way
+  round. The majority code of a cell where a minority of draws succeed is a failure, so the code
+  rule alone would not look beside it, where a centre's success would have (with one draw this
+  adds nothing to the code rule).
 
 Sub-cell outcomes (`SubcellDraws`): with `samples_per_cell = K > 1`, each cell of every level is
 simulated at K errors drawn inside it, stratified (a Latin hypercube over the cell's non-single
@@ -267,6 +271,10 @@ def _settings(refine: RefineConfig) -> dict:
     del settings["enabled"]
     if tuple(settings["axes"]) == AXIS_NAMES:
         del settings["axes"]  # every axis: hashed as before the option existed
+    if refine.samples_per_cell > 1:
+        # Sub-cell draws' maps are refined by the neighbours' successful draws too (since this
+        # key): a store refined before is refused rather than continued by another rule.
+        settings["neighbour_draws"] = True
     return settings
 
 
@@ -312,7 +320,10 @@ def uncertain_cells(
     axis the next level subdivides has another code; the neighbour's code is that of the finest
     stored cell covering its centre. A disagreement along an axis that is not subdivided is not
     one that children could resolve. Failure and invalid count as one code: refining where they
-    meet changes no acceptance (on the default 6-D grid it was 46 % of level 1's blocks).
+    meet changes no acceptance (on the default 6-D grid it was 46 % of level 1's blocks). With
+    success rates (draws), a neighbour also disagrees when exactly one of the two has a
+    successful draw: on the default 6-D grid with 4 draws, level 1's blocks then hold 99 % of a
+    random sample's accepted fine cells instead of 73 % (BENCHMARKS.md).
 
     Args:
       amap: the map, complete up to `level`.
@@ -326,6 +337,9 @@ def uncertain_cells(
     codes = _REFINED_CLASS[amap.codes(level)]
     rates = amap.rates(level)
     tables = amap.child_tables()
+    # Per level, whether each cell has a successful draw (rates: success or unstable), the
+    # neighbours' side of the draws' rule.
+    some = None if rates is None else [amap.rates(m) > 0 for m in range(amap.depth + 1)]
     found = []
     for start in range(0, len(codes), UNCERTAIN_BATCH):
         keys = np.arange(start, min(start + UNCERTAIN_BATCH, len(codes)), dtype=np.int64)
@@ -334,6 +348,7 @@ def uncertain_cells(
         uncertain = np.zeros(len(keys), bool)
         if rates is not None:
             uncertain |= (rates[keys] > 0) & (rates[keys] < 1)
+            mine_some = some[level][keys]
         for axis in range(6):
             k = lattice.shape[axis]
             if k == 1 or (factors is not None and factors[axis] == 1):
@@ -352,6 +367,12 @@ def uncertain_cells(
                 )
                 other_codes = _REFINED_CLASS[amap.code_at(at, key)]
                 uncertain |= valid & (other_codes != mine)
+                if some is not None:
+                    other_some = np.zeros(len(key), bool)
+                    for m in range(amap.depth + 1):
+                        here = at == m
+                        other_some[here] = some[m][key[here]]
+                    uncertain |= valid & (other_some != mine_some)
         found.append(keys[uncertain])
     return np.concatenate(found) if found else np.zeros(0, np.int64)
 
