@@ -313,6 +313,29 @@ def scored_sample(amap: multiscale.MultiscaleMap, finest: multiscale.Lattice, pa
     }
 
 
+def level1_now(amap: multiscale.MultiscaleMap, rcfg: refine.RefineConfig, path: Path) -> dict:
+    """Level 1's blocks as this version's rule chooses them from the store's level 0.
+
+    The store's own blocks were chosen by the rule of the run that wrote it; these are what a run
+    of this version would simulate next, and how many of the saved sample's accepted cells they
+    hold (the most that refining them can find).
+    """
+    saved = np.load(path)
+    index, truth = saved["index"].astype(np.int64), saved["truth"]
+    factors = multiscale.level_factors(amap.grid, rcfg.spec)[0]
+    blocks = refine.uncertain_cells(amap, 0, factors)
+    # The sample's level-0 cells: its finest indices divided by every level's children.
+    scale = np.prod(multiscale.level_factors(amap.grid, rcfg.spec), axis=0)
+    keys = np.ravel_multi_index((index // scale).T, amap.grid.shape)
+    accepted = np.isin(truth, SUCCEEDED)
+    return {
+        "blocks": int(len(blocks)),
+        "cells": int(len(blocks) * math.prod(factors)),
+        "accepted": int(accepted.sum()),
+        "accepted_reached": int((accepted & np.isin(keys, blocks)).sum()),
+    }
+
+
 # Fields of `--given` that belong to the JSON's top level rather than to the object's entry.
 TOP_LEVEL = ("device", "host")
 
@@ -418,6 +441,7 @@ def main() -> None:
         if args.check_from:
             finest = multiscale.level_lattices(grid, rcfg.spec)[-1]
             out["objects"][-1]["check"] = scored_sample(amap, finest, args.check_from)
+            out["objects"][-1]["check"]["level1_now"] = level1_now(amap, rcfg, args.check_from)
         summarize_safely(store, grid, rcfg, out["objects"][-1])
         write()
         return
