@@ -111,19 +111,26 @@ def _hand_refine(store: Path, grid: ErrorGrid, parent: int, children: np.ndarray
     level.attrs["chunks"] = 1
 
 
-def test_a_store_with_one_refined_block_scores_each_sample_from_its_level(tmp_path):
-    from taskpose_mjx.core.success_probability import success_probability
-
+def _one_block_store(tmp_path, parent_idx) -> tuple[ErrorGrid, Path, np.ndarray, np.ndarray]:
+    """The fake's slice swept, then one hand-built block under `parent_idx`: (grid, store, the
+    level-0 codes, the block's codes), eight hand-picked children, mostly accepted."""
     grid, store = slice_grid(), tmp_path / "m.zarr"
     run_sweep(store, grid, fake.FakeSimulator(FAKE), progress=False)
     level0 = acceptance_map.open_acceptance(store).outcome[...]
-    # The parent at tx = 1 cm (the fake's edge) and rz = -pi (the periodic seam), a failure; its
-    # eight children (halves of tx, ty, rz) hold hand-picked codes, mostly accepted, so a sample
-    # scored from the wrong level shows.
-    parent_idx = (3, 2, 0, 0, 0, 0)
     children = np.array([2, 1, 3, 2, 1, 2, 2, 3], np.uint8)
-    assert level0[parent_idx] == 1
     _hand_refine(store, grid, int(np.ravel_multi_index(parent_idx, grid.shape)), children)
+    return grid, store, level0, children
+
+
+def test_a_store_with_one_refined_block_scores_each_sample_from_its_level(tmp_path):
+    from taskpose_mjx.core.success_probability import success_probability
+
+    # The parent at tx = 1 cm (the fake's edge) and rz = -pi (the periodic seam), a failure; its
+    # eight children (halves of tx, ty, rz) hold mostly accepted codes, so a sample scored from
+    # the wrong level shows.
+    parent_idx = (3, 2, 0, 0, 0, 0)
+    grid, store, level0, children = _one_block_store(tmp_path, parent_idx)
+    assert level0[parent_idx] == 1
     rng = np.random.default_rng(4)
     centre = np.array([grid.axes[a][k] for a, k in enumerate(parent_idx)])
     errors = np.zeros((4000, 6))
@@ -169,12 +176,8 @@ def test_a_store_with_one_refined_block_scores_each_sample_from_its_level(tmp_pa
 def test_codes_of_cells_read_each_fine_cell_from_its_level(tmp_path):
     # The map's label of each cell of the level-1 lattice, as a brute force at that step is
     # compared with: inside the hand-built block its child's code, elsewhere the level-0 cell's.
-    grid, store = slice_grid(), tmp_path / "m.zarr"
-    run_sweep(store, grid, fake.FakeSimulator(FAKE), progress=False)
-    level0 = acceptance_map.open_acceptance(store).outcome[...]
     parent_idx = (1, 3, 0, 0, 0, 5)
-    children = np.array([2, 1, 3, 2, 1, 2, 2, 3], np.uint8)
-    _hand_refine(store, grid, int(np.ravel_multi_index(parent_idx, grid.shape)), children)
+    _, store, level0, children = _one_block_store(tmp_path, parent_idx)
     amap = multiscale.open_multiscale(store)
     (f,) = amap.factors
     fine = np.stack(np.unravel_index(np.arange(amap.lattices[1].size), amap.lattices[1].shape), -1)
