@@ -24,23 +24,17 @@ import jax
 import numpy as np
 from refine_slice_brute import SLICE_SPEC
 
-from taskpose_mjx.core import multiscale
+from taskpose_mjx.core import multiscale, se3
 from taskpose_mjx.core.success_probability import success_probability
 from taskpose_mjx.outcomes import SUCCEEDED
 
 
-def poses(errors: np.ndarray) -> np.ndarray:
-    """(..., 4, 4) poses of (..., 6) errors with only tx, ty and rz set."""
-    out = np.zeros(errors.shape[:-1] + (4, 4))
-    c, s = np.cos(errors[..., 5]), np.sin(errors[..., 5])
-    out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1] = c, -s, s, c
-    out[..., 2, 2] = out[..., 3, 3] = 1.0
-    out[..., 0, 3], out[..., 1, 3] = errors[..., 0], errors[..., 1]
-    return out
-
-
 def brute_probability(fine: multiscale.Lattice, accepted: np.ndarray, errors: np.ndarray):
-    """Per estimate, the mean brute-force acceptance of the fine cells its samples fall in."""
+    """Per estimate, the mean brute-force acceptance of the fine cells its samples fall in.
+
+    Plain numpy rounding, apart from the scorer's own lookup (`multiscale.finest_index`), so that
+    the reference does not share its code with what it checks.
+    """
     k = np.round((errors - np.asarray(fine.starts)) / np.asarray(fine.steps)).astype(np.int64)
     k[..., 5] %= fine.shape[5]  # rz is periodic
     inside = np.all((k >= 0) & (k < np.asarray(fine.shape)), axis=-1)
@@ -68,7 +62,7 @@ def main() -> None:
     noise = rng.normal(size=(args.estimates, args.samples, 3)) * sigma
     errors[..., [0, 1, 5]] = centres[:, None, [0, 1, 5]] + noise
     errors[..., 5] = np.angle(np.exp(1j * errors[..., 5]))
-    samples = poses(errors)
+    samples = np.asarray(se3.pose_from_error(errors))
 
     maps = {
         name: multiscale.open_multiscale(args.stores / f"{name}.zarr")
