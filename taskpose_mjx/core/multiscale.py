@@ -645,11 +645,18 @@ class MultiscaleMap:
 
     def code_at(self, level: np.ndarray, key: np.ndarray) -> np.ndarray:
         """Codes of cells given by (level, key) pairs (as `descend` returns them)."""
-        out = np.zeros(np.shape(key), np.uint8)
+        return self.take(self.codes, level, key, np.uint8)
+
+    def take(self, values, level: np.ndarray, key: np.ndarray, dtype) -> np.ndarray:
+        """Per-cell values of (level, key) pairs, `values(m)` being level m's array by key.
+
+        `values` is called only for the levels the pairs name.
+        """
+        out = np.zeros(np.shape(key), dtype)
         for m in range(self.depth + 1):
             here = level == m
             if here.any():
-                out[here] = self.codes(m)[key[here]]
+                out[here] = values(m)[key[here]]
         return out
 
     def codes_of_cells(self, index: np.ndarray, depth: int | None = None):

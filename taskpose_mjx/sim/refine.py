@@ -338,8 +338,10 @@ def uncertain_cells(
     rates = amap.rates(level)
     tables = amap.child_tables()
     # Per level, whether each cell has a successful draw (rates: success or unstable), the
-    # neighbours' side of the draws' rule.
-    some = None if rates is None else [amap.rates(m) > 0 for m in range(amap.depth + 1)]
+    # neighbours' side of the draws' rule; this level's from the rates already read.
+    some = None
+    if rates is not None:
+        some = [(rates if m == level else amap.rates(m)) > 0 for m in range(amap.depth + 1)]
     found = []
     for start in range(0, len(codes), UNCERTAIN_BATCH):
         keys = np.arange(start, min(start + UNCERTAIN_BATCH, len(codes)), dtype=np.int64)
@@ -368,10 +370,7 @@ def uncertain_cells(
                 other_codes = _REFINED_CLASS[amap.code_at(at, key)]
                 uncertain |= valid & (other_codes != mine)
                 if some is not None:
-                    other_some = np.zeros(len(key), bool)
-                    for m in range(amap.depth + 1):
-                        here = at == m
-                        other_some[here] = some[m][key[here]]
+                    other_some = amap.take(some.__getitem__, at, key, bool)
                     uncertain |= valid & (other_some != mine_some)
         found.append(keys[uncertain])
     return np.concatenate(found) if found else np.zeros(0, np.int64)
