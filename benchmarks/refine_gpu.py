@@ -47,6 +47,7 @@ import numpy as np
 from taskpose_mjx.core import multiscale
 from taskpose_mjx.core.acceptance_map import open_acceptance, versions
 from taskpose_mjx.core.grid import ErrorGrid
+from taskpose_mjx.evaluation.statistics import proportion_interval
 from taskpose_mjx.outcomes import SUCCEEDED
 from taskpose_mjx.sim import boundary, refine, sweep
 from taskpose_mjx.sim.tasks import grasp
@@ -151,13 +152,6 @@ def simulate(name: str, grid: ErrorGrid, rcfg: refine.RefineConfig, args, result
     write()  # the run's facts on disk before the summary
 
 
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """The Wilson score interval (95 %) of a proportion k / n."""
-    p, d = k / n, 1 + z * z / n
-    mid, half = (p + z * z / (2 * n)) / d, z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return mid - half, mid + half
-
-
 def check_sample(store: Path, sim, n: int, seed: int, out: Path) -> dict:
     """The map's labels against the simulator's at the centres of n random finest cells.
 
@@ -211,9 +205,9 @@ def score_sample(amap: multiscale.MultiscaleMap, index: np.ndarray, truth: np.nd
             {
                 "levels": f"0-{d}" if d else "0",
                 "codes_agree": same / n,
-                "codes_agree_95": wilson(same, n),
+                "codes_agree_95": proportion_interval(same, n),
                 "acceptance_agrees": same_acc / n,
-                "acceptance_agrees_95": wilson(same_acc, n),
+                "acceptance_agrees_95": proportion_interval(same_acc, n),
                 "accepted": int(accepted.sum()),
                 "accepted_found": hits,
                 "recall": hits / max(int(accepted.sum()), 1),
@@ -288,23 +282,31 @@ def summarize_safely(store, grid, rcfg, result: dict) -> dict:
     return result
 
 
-def scored_sample(amap: multiscale.MultiscaleMap, finest: multiscale.Lattice, path: Path) -> dict:
-    """A saved check sample (`check_sample`'s npz) scored against a map, perhaps a partial one.
+def load_sample(path: Path, finest: multiscale.Lattice) -> tuple[np.ndarray, np.ndarray]:
+    """A saved check sample (`check_sample`'s npz): its cells on `finest` and their codes.
 
     Args:
-      amap: the map.
-      finest: the lattice of the map's last level once complete (its refine settings'), the
-        sample's; a map whose levels stop above it is scored on its own finest stored level.
       path: the npz.
+      finest: the lattice of the map's last level once complete (its refine settings'), which
+        the sample's cells must lie on.
     """
     saved = np.load(path)
     index, truth = saved["index"].astype(np.int64), saved["truth"]
     if index.shape[1:] != (6,) or (index.max(axis=0) >= np.asarray(finest.shape)).any():
         raise SystemExit(f"{path}: its cells are not on this map's finest lattice {finest.shape}")
+    return index, truth
+
+
+def scored_sample(
+    amap: multiscale.MultiscaleMap, finest: multiscale.Lattice, index: np.ndarray, truth
+) -> dict:
+    """A saved sample (`load_sample`) scored against a map, perhaps a partial one.
+
+    A map whose levels stop above `finest` is scored on its own finest stored level.
+    """
     stored = np.asarray(amap.lattices[-1].shape)
     index = index // (np.asarray(finest.shape) // stored)  # onto the finest level stored so far
     return {
-        "from": str(path),
         "cells": len(truth),
         "lattice_shape": list(finest.shape),
         "scored_on": stored.tolist(),
@@ -313,15 +315,13 @@ def scored_sample(amap: multiscale.MultiscaleMap, finest: multiscale.Lattice, pa
     }
 
 
-def level1_now(amap: multiscale.MultiscaleMap, rcfg: refine.RefineConfig, path: Path) -> dict:
+def level1_now(amap: multiscale.MultiscaleMap, rcfg: refine.RefineConfig, index, truth) -> dict:
     """Level 1's blocks as this version's rule chooses them from the store's level 0.
 
     The store's own blocks were chosen by the rule of the run that wrote it; these are what a run
-    of this version would simulate next, and how many of the saved sample's accepted cells they
-    hold (the most that refining them can find).
+    of this version would simulate next, and how many of the sample's accepted cells (`index`
+    on the finest lattice, `truth` their codes) they hold (the most that refining them can find).
     """
-    saved = np.load(path)
-    index, truth = saved["index"].astype(np.int64), saved["truth"]
     factors = multiscale.level_factors(amap.grid, rcfg.spec)[0]
     blocks = refine.uncertain_cells(amap, 0, factors)
     # The sample's level-0 cells: its finest indices divided by every level's children.
@@ -440,8 +440,10 @@ def main() -> None:
             out["objects"][-1]["given"] = sorted(given)
         if args.check_from:
             finest = multiscale.level_lattices(grid, rcfg.spec)[-1]
-            out["objects"][-1]["check"] = scored_sample(amap, finest, args.check_from)
-            out["objects"][-1]["check"]["level1_now"] = level1_now(amap, rcfg, args.check_from)
+            index, truth = load_sample(args.check_from, finest)
+            check = {"from": str(args.check_from), **scored_sample(amap, finest, index, truth)}
+            check["level1_now"] = level1_now(amap, rcfg, index, truth)
+            out["objects"][-1]["check"] = check
         summarize_safely(store, grid, rcfg, out["objects"][-1])
         write()
         return
