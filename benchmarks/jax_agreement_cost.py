@@ -60,12 +60,12 @@ def main():
     import jax.numpy as jp
     import mujoco
     import numpy as np
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+    from jax.sharding import NamedSharding, PartitionSpec
     from jax_agreement import stored_case  # this script's folder: the same stored cells
     from mujoco import mjx
 
     from taskpose_mjx.outcomes import Outcome
-    from taskpose_mjx.sim import linesearch
+    from taskpose_mjx.sim import boundary, linesearch
     from taskpose_mjx.sim.agreement import agreement
     from taskpose_mjx.sim.tasks import grasp, grasp_mjx, grasp_native
 
@@ -93,7 +93,7 @@ def main():
             grasp_mjx.device_params(params),
         )
         if n > 1:
-            mesh, spec = Mesh(np.array(jax.devices()), ("batch",)), PartitionSpec("batch")
+            mesh, spec = boundary.local_mesh(), PartitionSpec(boundary.BATCH_AXIS)
             cells = jax.shard_map(
                 cells,
                 mesh=mesh,
